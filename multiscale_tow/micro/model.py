@@ -1,0 +1,291 @@
+"""The micro model of a scene: its interactions, energy, residual and tangent.
+
+Symmetry is handled through images. A quarter model holds the filaments with
+x >= 0, y >= 0; each interaction is a pair (I, g·J) between a modelled filament I and
+the image of filament J under a reflection g = (±1, ±1). On the mirror-symmetric
+path the quarter's energy is exactly a quarter of the full tow's:
+
+    E_quarter = Σ_I 1/(2 m_I) Σ_{Q ≠ I} φ(|x_Q − x_I|)
+
+over every full-tow filament Q, where m_I = 1, 2 or 4 is the number of mirror images
+that coincide with I (2 for a filament on one plane, 4 at the origin). Pairs between
+two modelled filaments are merged (weight 1/(2m_I) + 1/(2m_J), 1 for two interior
+filaments); pairs with an image keep weight 1/(2m_I). Hence the quarter's plate
+reaction is half the full tow's, and a filament meets a plane exactly as it meets its
+mirror image. The full model is the special case with no images and all m_I = 1.
+
+Kernels (``forces``) know nothing about symmetry; this module knows nothing about
+Newton's method.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from .. import packing
+from ..scene import Scene
+from .forces import JohnsonContact, coating_rod, linear_contact
+
+__all__ = ["Model", "Pairs", "build_model"]
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """A set of interactions (I, g·J): ``r = s_j * x[j] − x[i]``."""
+    i: np.ndarray          # modelled filament
+    j: np.ndarray          # source filament of the second end
+    sj: np.ndarray         # (n, 2) reflection signs of the second end
+    w: np.ndarray          # weight
+    bonded: np.ndarray     # touching in the reference state (separation spring)
+    s_ref: np.ndarray      # reference length [m] (coating rods)
+
+    @property
+    def size(self):
+        return len(self.i)
+
+    def take(self, mask):
+        return Pairs(*(getattr(self, f)[mask] for f in
+                       ("i", "j", "sj", "w", "bonded", "s_ref")))
+
+    def keys(self, n):
+        code = ((self.sj[:, 0] < 0).astype(np.int64) + 2 * (self.sj[:, 1] < 0))
+        return (code * n + self.j) * n + self.i
+
+    @staticmethod
+    def concat(parts):
+        return Pairs(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                       ("i", "j", "sj", "w", "bonded", "s_ref")))
+
+
+def _empty_pairs():
+    z = np.zeros(0, dtype=np.int64)
+    return Pairs(z, z, np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool), np.zeros(0))
+
+
+@dataclass
+class Model:
+    """Everything a solve needs that does not change with the load."""
+    scene: Scene
+    X: np.ndarray              # (N, 2) reference centres [m]
+    on_x: np.ndarray           # on the plane x = 0 (quarter)
+    on_y: np.ndarray           # on the plane y = 0 (quarter)
+    mult: np.ndarray           # m_I
+    quarter: bool
+    rods: Pairs                # coating belt
+    bonded: Pairs              # reference-touching pairs
+    d: float
+    k: float
+    k_sep: float
+    rod_stiffness: float       # E_r h L [N/m]
+    johnson: JohnsonContact | None
+    full_count: int            # filaments of the full tow
+
+    @property
+    def n(self):
+        return len(self.X)
+
+    # -- contact search -----------------------------------------------------------
+    def candidates(self, x, cutoff):
+        """Pairs closer than ``cutoff`` [m], images included, bonded pairs excluded."""
+        n = self.n
+        if self.quarter:
+            ext, owner, sign = _images_near_planes(x, self.on_x, self.on_y, cutoff)
+        else:
+            ext, owner, sign = x, np.arange(n), np.ones((n, 2))
+        pairs = cKDTree(ext).query_pairs(cutoff, output_type="ndarray")
+        if len(pairs) == 0:
+            return _empty_pairs()
+        p, q = pairs[:, 0], pairs[:, 1]
+        real_p, real_q = p < n, q < n
+        # both ends modelled: one merged pair
+        rr = real_p & real_q
+        parts = []
+        i, j = p[rr], q[rr]
+        w = 0.5 / self.mult[i] + 0.5 / self.mult[j]
+        parts.append(Pairs(i, j, np.ones((len(i), 2)), w, np.zeros(len(i), bool),
+                           np.zeros(len(i))))
+        # one end an image: a directed pair from the modelled end
+        for a, b, keep in ((p, q, real_p & ~real_q), (q, p, real_q & ~real_p)):
+            i, img = a[keep], b[keep]
+            parts.append(Pairs(i, owner[img], sign[img], 0.5 / self.mult[i],
+                               np.zeros(len(i), bool), np.zeros(len(i))))
+        found = Pairs.concat(parts)
+        if self.bonded.size:
+            found = found.take(~np.isin(found.keys(n), self.bonded.keys(n)))
+        return found
+
+    # -- evaluation -----------------------------------------------------------------
+    def pair_terms(self, pairs, x):
+        r = pairs.sj * x[pairs.j] - x[pairs.i]
+        s = np.sqrt(np.einsum("ij,ij->i", r, r))
+        if self.johnson is not None:
+            phi, dphi, ddphi = self.johnson(s, pairs.bonded)
+        else:
+            phi, dphi, ddphi = linear_contact(s, self.d, self.k, self.k_sep, pairs.bonded)
+        return r, s, phi, dphi, ddphi
+
+    def rod_terms(self, rods, x):
+        r = rods.sj * x[rods.j] - x[rods.i]
+        s = np.sqrt(np.einsum("ij,ij->i", r, r))
+        phi, dphi, ddphi, eps = coating_rod(s, rods.s_ref, self.rod_stiffness,
+                                            self.scene.coating.compression_ratio)
+        return r, s, phi, dphi, ddphi, eps
+
+    def energy(self, x, pairs, rods):
+        e = 0.0
+        if pairs.size:
+            e += float(np.dot(pairs.w, self.pair_terms(pairs, x)[2]))
+        if rods.size:
+            e += float(np.dot(rods.w, self.rod_terms(rods, x)[2]))
+        return e
+
+    def gradient_and_tangent(self, x, pairs, rods, tangent=True):
+        """Energy, gradient (N, 2) [N/m] and the tangent as COO triplets (2N dofs)."""
+        sets = []
+        energy = 0.0
+        for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
+            if elems.size:
+                r, s, phi, dphi, ddphi = terms(elems, x)[:5]
+                energy += float(np.dot(elems.w, phi))
+                sets.append((elems, r, s, dphi, ddphi))
+        g = np.zeros((self.n, 2))
+        rows, cols, vals = [], [], []
+        for elems, r, s, dphi, ddphi in sets:
+            w = elems.w
+            safe = np.maximum(s, 1e-12 * self.d)
+            t = r / safe[:, None]
+            f = (w * dphi)[:, None] * t          # dE/dr
+            np.add.at(g, elems.i, -f)
+            np.add.at(g, elems.j, f * elems.sj)
+            if not tangent:
+                continue
+            # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
+            a = w * ddphi
+            b = w * dphi / safe
+            kxx = b + (a - b) * t[:, 0] ** 2
+            kyy = b + (a - b) * t[:, 1] ** 2
+            kxy = (a - b) * t[:, 0] * t[:, 1]
+            kmat = np.stack([kxx, kxy, kxy, kyy], axis=1).reshape(-1, 2, 2)
+            ends = ((elems.i, -np.ones_like(elems.sj)), (elems.j, elems.sj))
+            for na, sa in ends:
+                for nb, sb in ends:
+                    blk = sa[:, :, None] * kmat * sb[:, None, :]
+                    ra = 2 * na[:, None] + np.arange(2)
+                    cb = 2 * nb[:, None] + np.arange(2)
+                    rows.append(np.repeat(ra, 2, axis=1).ravel())
+                    cols.append(np.tile(cb, (1, 2)).ravel())
+                    vals.append(blk.reshape(-1))
+        if tangent and rows:
+            trip = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
+        else:
+            trip = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
+        return energy, g, trip
+
+    def tangent_matrix(self, trip, free):
+        """The tangent restricted to the free dofs (boolean mask over 2N) as CSC."""
+        idx = -np.ones(2 * self.n, dtype=np.int64)
+        idx[free] = np.arange(int(free.sum()))
+        r, c, v = trip
+        ri, ci = idx[r], idx[c]
+        keep = (ri >= 0) & (ci >= 0)
+        m = int(free.sum())
+        return sp.csc_matrix((v[keep], (ri[keep], ci[keep])), shape=(m, m))
+
+    # -- homogenised output ------------------------------------------------------
+    def virial(self, x, pairs, rods):
+        """Σ w φ'(s) s t⊗t over all interactions [N]: (xx, yy, xy); tension positive."""
+        out = np.zeros(3)
+        for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
+            if elems.size:
+                r, s, _, dphi, _ = terms(elems, x)[:5]
+                c = elems.w * dphi / np.maximum(s, 1e-12 * self.d)
+                out += [np.dot(c, r[:, 0] ** 2), np.dot(c, r[:, 1] ** 2),
+                        np.dot(c, r[:, 0] * r[:, 1])]
+        return out
+
+
+def _images_near_planes(x, on_x, on_y, cutoff):
+    n = len(x)
+    idx = np.arange(n)
+    nx = (x[:, 0] < cutoff) & ~on_x
+    ny = (x[:, 1] < cutoff) & ~on_y
+    nxy = nx & ny & ~on_x & ~on_y
+    owners, signs = [idx], [np.ones((n, 2))]
+    for sx, sy, keep in ((-1.0, 1.0, nx), (1.0, -1.0, ny), (-1.0, -1.0, nxy)):
+        owners.append(idx[keep])
+        signs.append(np.tile([sx, sy], (int(keep.sum()), 1)))
+    owner = np.concatenate(owners)
+    sign = np.concatenate(signs)
+    return x[owner] * sign, owner, sign
+
+
+def _from_full_edges(edges, owner, sign, mult, s_ref, bonded):
+    """Turn pairs of full-tow filaments into the directed quarter pairs of the module doc."""
+    parts = []
+    for a, b in ((0, 1), (1, 0)):
+        p, q = edges[:, a], edges[:, b]
+        ident = np.all(sign[p] > 0, axis=1)          # p is a modelled filament itself
+        i = owner[p[ident]]
+        parts.append(Pairs(i, owner[q[ident]], sign[q[ident]], 0.5 / mult[i],
+                           np.full(ident.sum(), bonded), s_ref[ident]))
+    return Pairs.concat(parts)
+
+
+def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
+    """The model of a scene; ``X`` overrides the packing's centres (tests)."""
+    d = scene.tow.fiber_diameter
+    if X is None:
+        X = packing.filaments(scene)
+    X = np.asarray(X, dtype=float)
+    quarter = scene.tow.symmetry == "quarter"
+    if quarter:
+        on_x = np.abs(X[:, 0]) < packing.PLANE_TOL * d
+        on_y = np.abs(X[:, 1]) < packing.PLANE_TOL * d
+        X = X.copy()
+        X[on_x, 0] = 0.0
+        X[on_y, 1] = 0.0
+        full, owner, sign = packing.mirror(X, d)
+    else:
+        on_x = np.zeros(len(X), bool)
+        on_y = np.zeros(len(X), bool)
+        full, owner, sign = X, np.arange(len(X)), np.ones((len(X), 2))
+    mult = (1 + on_x) * (1 + on_y)
+    e, nu = scene.contact_modulus
+    k = scene.contact_stiffness
+    k_sep = scene.contact.separation_stiffness_ratio * k
+
+    # reference-touching pairs (separation springs), found on the full tow
+    touch = cKDTree(full).query_pairs(d * (1 + 1e-6), output_type="ndarray")
+    if len(touch):
+        s0 = np.linalg.norm(full[touch[:, 1]] - full[touch[:, 0]], axis=1)
+        bonded = _from_full_edges(touch, owner, sign, mult, s0, True)
+        if not quarter:
+            bonded = _merge_full(bonded)
+    else:
+        bonded = _empty_pairs()
+
+    # coating belt along the outline of the full tow
+    h = scene.coating.thickness
+    if h > 0 and len(full) > 1:
+        loop = packing.boundary_loop(full, d)
+        edges = np.stack([loop, np.roll(loop, -1)], axis=1)
+        edges = edges[edges[:, 0] != edges[:, 1]]
+        s0 = np.linalg.norm(full[edges[:, 1]] - full[edges[:, 0]], axis=1)
+        rods = _from_full_edges(edges, owner, sign, mult, s0, False)
+    else:
+        rods = _empty_pairs()
+    johnson = JohnsonContact(d, e, nu, k_sep) if scene.contact.law == "johnson" else None
+    return Model(scene=scene, X=X, on_x=on_x, on_y=on_y, mult=mult, quarter=quarter,
+                 rods=rods, bonded=bonded, d=d, k=k, k_sep=k_sep,
+                 rod_stiffness=scene.coating.modulus * h, johnson=johnson,
+                 full_count=len(full))
+
+
+def _merge_full(pairs):
+    """In the full model every pair appears from both ends: keep one with weight 1."""
+    keep = pairs.i < pairs.j
+    p = pairs.take(keep)
+    return Pairs(p.i, p.j, p.sj, p.w * 2, p.bonded, p.s_ref)

@@ -1,0 +1,120 @@
+"""The plate-compression problem handed to ``newton``: dofs, plate contact, contact lists.
+
+Dofs are the centre coordinates, ``u = x.ravel()`` [m]. Prescribed dofs: the normal
+coordinate of filaments on a symmetry plane, and the height of filaments touching
+a plate (the paper's kinematic condition: a filament in contact moves with the plate,
+and leaves it when the plate would have to pull it).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .model import Model, Pairs
+
+
+class PlateProblem:
+    """Mutable solve state of one scene: plate positions, active sets, contact lists."""
+
+    def __init__(self, model: Model, margin: float = 0.3):
+        self.model = model
+        d = model.d
+        self.length = d
+        self.stiffness_scale = model.k
+        x = model.X
+        # round-off of a pair force: k times the round-off of a distance (eps times
+        # the tow's size), with a safety factor of 100
+        extent = float(np.abs(x).max()) + d
+        self.force_floor = 100 * np.finfo(float).eps * model.k * extent
+        self.top0 = float(x[:, 1].max() + d / 2)
+        self.bottom0 = 0.0 if model.quarter else float(x[:, 1].min() - d / 2)
+        self.height0 = 2 * self.top0 if model.quarter else self.top0 - self.bottom0
+        self.top, self.bottom = self.top0, self.bottom0
+        self.on_top = x[:, 1] + d / 2 >= self.top0 - 1e-9 * d
+        self.on_bottom = (np.zeros(model.n, bool) if model.quarter
+                          else x[:, 1] - d / 2 <= self.bottom0 + 1e-9 * d)
+        self.fixed_sym = np.zeros(2 * model.n, bool)
+        self.fixed_sym[0::2] = model.on_x
+        self.fixed_sym[1::2] = model.on_y
+        self.margin = margin * d
+        self.rods = model.rods
+        self._search_at = None
+        self._pairs = None
+
+    # -- load and constraints -----------------------------------------------------
+    def set_strain(self, strain):
+        """Move the plate(s) to a thickness reduction ``strain`` of the initial height."""
+        half = strain * self.height0 / 2
+        self.top = self.top0 - half
+        self.bottom = self.bottom0 + (0.0 if self.model.quarter else half)
+
+    @property
+    def free(self):
+        fixed = self.fixed_sym.copy()
+        fixed[1::2] |= self.on_top | self.on_bottom
+        return ~fixed
+
+    def apply_prescribed(self, u):
+        d = self.model.d
+        x = u.reshape(-1, 2)
+        x[self.model.on_x, 0] = 0.0
+        x[self.model.on_y, 1] = 0.0
+        x[self.on_top, 1] = self.top - d / 2
+        x[self.on_bottom, 1] = self.bottom + d / 2
+
+    def update_constraints(self, u, g, release):
+        """Add filaments that pass a plate; with ``release``, drop those it would pull."""
+        d = self.model.d
+        x = u.reshape(-1, 2)
+        gy = g.reshape(-1, 2)[:, 1]
+        tol = 1e-9 * d
+        add_top = ~self.on_top & (x[:, 1] + d / 2 > self.top + tol)
+        add_bot = ~self.on_bottom & (x[:, 1] - d / 2 < self.bottom - tol)
+        if self.model.quarter:          # y = 0 is a symmetry plane, not a plate
+            add_bot[:] = False
+        changed = bool(add_top.any() or add_bot.any())
+        self.on_top |= add_top
+        self.on_bottom |= add_bot
+        if release and not changed:
+            ftol = 1e-9 * max(float(np.abs(gy).max()), self.force_floor)
+            # plate force on a filament = g_y: the top plate may only push down (< 0)
+            drop_top = self.on_top & (gy > ftol)
+            drop_bot = self.on_bottom & (gy < -ftol)
+            changed = bool(drop_top.any() or drop_bot.any())
+            self.on_top &= ~drop_top
+            self.on_bottom &= ~drop_bot
+        if changed:
+            self.apply_prescribed(u)
+        return changed
+
+    # -- contact lists ------------------------------------------------------------
+    def pairs(self, x):
+        """Bonded pairs plus all pairs within d + margin (Verlet list, kept while valid)."""
+        if (self._pairs is None or
+                np.max(np.abs(x - self._search_at)) > 0.5 * self.margin):
+            cand = self.model.candidates(x, self.model.d + self.margin)
+            self._pairs = Pairs.concat([self.model.bonded, cand])
+            self._search_at = x.copy()
+        return self._pairs
+
+    # -- energy -------------------------------------------------------------------
+    def energy(self, u):
+        x = u.reshape(-1, 2)
+        return self.model.energy(x, self.pairs(x), self.rods)
+
+    def evaluate(self, u):
+        x = u.reshape(-1, 2)
+        e, g, trip = self.model.gradient_and_tangent(x, self.pairs(x), self.rods)
+        return e, g.ravel(), self.model.tangent_matrix(trip, self.free)
+
+    def gradient(self, u):
+        x = u.reshape(-1, 2)
+        return self.model.gradient_and_tangent(x, self.pairs(x), self.rods,
+                                               tangent=False)[1].ravel()
+
+    # -- history ------------------------------------------------------------------
+    def save(self):
+        return (self.on_top.copy(), self.on_bottom.copy(), self.rods, self.top, self.bottom)
+
+    def restore(self, state):
+        on_top, on_bottom, self.rods, self.top, self.bottom = state
+        self.on_top, self.on_bottom = on_top.copy(), on_bottom.copy()

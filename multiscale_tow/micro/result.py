@@ -1,0 +1,114 @@
+"""The micro result as a labelled ``xarray.Dataset`` with units, and its netCDF file."""
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+__all__ = ["make_dataset", "write_netcdf", "VARIABLES"]
+
+#: name -> (units, long_name, dtype)
+VARIABLES = {
+    "force": ("N/m", "compressive plate force per metre of tow length, full tow", float),
+    "max_coating_stress": ("Pa", "maximum tensile stress in the coating belt", float),
+    "max_coating_strain": ("1", "maximum Green strain in the coating belt", float),
+    "contacts": ("1", "filament-filament contacts in the full tow", np.int32),
+    "plate_contacts": ("1", "filaments touching the top plate, full tow", np.int32),
+    "converged": ("1", "increment converged (1) or not (0)", np.int8),
+    "newton_iterations": ("1", "Newton iterations of the increment, sub-steps included", np.int32),
+    "residual": ("1", "final max residual relative to the largest force", float),
+    "substeps": ("1", "load sub-steps used for the increment", np.int32),
+    "cutbacks": ("1", "increment halvings after a failed Newton solve", np.int32),
+    "width": ("m", "deformed tow width", float),
+    "thickness": ("m", "deformed tow thickness (plate to plate)", float),
+    "volume_fraction": ("1", "fibre volume fraction of the deformed elliptical envelope", float),
+    "stress_xx": ("Pa", "tow-averaged (Love-Weber) stress, xx, tension positive", float),
+    "stress_yy": ("Pa", "tow-averaged (Love-Weber) stress, yy, tension positive", float),
+    "stress_xy": ("Pa", "tow-averaged (Love-Weber) stress, xy", float),
+    "energy": ("J/m", "stored elastic energy per metre of tow length, full tow", float),
+    "stable": ("1", "tangent positive definite on the free dofs (1), not (0), unknown (-1)",
+               np.int8),
+    "negative_eigenvalues": ("1", "negative eigenvalues of the tangent on the free dofs "
+                             "(-1: unknown)", np.int32),
+    "symmetry_deviation": ("m", "largest departure from mirror symmetry (full model)", float),
+    "coating_rods": ("1", "intact coating rods in the model", np.int32),
+}
+_INT_FILL = {np.int8: -1, np.int32: -1}
+
+
+def make_dataset(scene, model, strains, records, positions, *, status, message,
+                 rupture_strain, wall_time):
+    from .. import __version__
+    n = len(strains)
+    data = {}
+    for name, (units, long_name, dtype) in VARIABLES.items():
+        if dtype is float:
+            arr = np.full(n, np.nan)
+        else:
+            arr = np.full(n, 0 if name in ("converged", "newton_iterations") else -1,
+                          dtype=dtype)
+        for i, rec in enumerate(records):
+            if rec is not None:
+                arr[i] = rec[name]
+        data[name] = xr.Variable("strain", arr, {"units": units, "long_name": long_name})
+    coords = {"strain": ("strain", strains, {"units": "1", "long_name":
+                         "transverse strain: thickness reduction / initial thickness"})}
+    if positions is not None:
+        coords["filament"] = ("filament", np.arange(model.n), {"long_name": "filament index"})
+        data["x"] = xr.Variable(("strain", "filament"), positions[:, :, 0],
+                                {"units": "m", "long_name": "filament centre x"})
+        data["y"] = xr.Variable(("strain", "filament"), positions[:, :, 1],
+                                {"units": "m", "long_name": "filament centre y"})
+        data["x_reference"] = xr.Variable("filament", model.X[:, 0],
+                                          {"units": "m", "long_name": "reference centre x"})
+        data["y_reference"] = xr.Variable("filament", model.X[:, 1],
+                                          {"units": "m", "long_name": "reference centre y"})
+    stable = data["stable"].values
+    done = data["converged"].values == 1
+    first_unstable = strains[done & (stable == 0)]
+    attrs = {
+        "title": "multiscale_tow micro solve: transverse compression of a tow",
+        "Conventions": "CF-1.8",
+        "source": f"multiscale_tow {__version__}",
+        "history": f"{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')} "
+                   "multiscale_tow.solve",
+        "scene": scene.to_toml(),
+        "status": status,
+        "message": message,
+        "success": int(status != "failed"),
+        "filaments_modelled": int(model.n),
+        "filaments_full_tow": int(model.full_count),
+        "symmetry": scene.tow.symmetry,
+        "contact_stiffness": float(model.k),
+        "contact_stiffness_units": "N/m per m of approach",
+        "initial_thickness": float(strains.size and _first(data["thickness"].values)),
+        "initial_width": float(_first(data["width"].values)),
+        "coating_rupture_strain": float(rupture_strain),
+        "first_unstable_strain": float(first_unstable[0]) if first_unstable.size else np.nan,
+        "wall_time": float(wall_time),
+        "wall_time_units": "s",
+    }
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _first(arr):
+    return arr[0] if arr.size else np.nan
+
+
+def write_netcdf(ds: xr.Dataset, path) -> Path:
+    """Write atomically: a temporary file in the same folder, renamed when complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".nc.part", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path

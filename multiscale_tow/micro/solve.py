@@ -1,0 +1,221 @@
+"""``solve(scene)``: the incremental, implicit micro solve of a scene.
+
+>>> from multiscale_tow import Scene, solve
+>>> scene = Scene.paper().replace({"tow.semi_axes": [0.1e-3, 0.05e-3],
+...                                "loading.increments": 5})
+>>> ds = solve(scene)
+>>> bool(ds.converged.all()), ds.force.attrs["units"]
+(True, 'N/m')
+"""
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from ..scene import Scene
+from .model import Model, build_model
+from .newton import NewtonOptions, newton
+from .problem import PlateProblem
+from .result import make_dataset
+
+__all__ = ["solve", "IncrementRecord"]
+
+
+class IncrementRecord(dict):
+    """The outputs of one converged (or failed) increment, by variable name."""
+
+
+def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = None):
+    """Compress the scene's tow and return the result as an ``xarray.Dataset``.
+
+    The plate displacement is applied in ``loading.increments`` equal steps up to
+    ``loading.final_strain``; each step is solved by Newton's method
+    (``micro.newton``), halving the step on failure up to ``solver.max_cutbacks``
+    times. A run that cannot go on stops with ``ds.attrs["status"]`` saying why
+    and keeps every increment it computed (the rest are NaN, ``converged = 0``).
+    """
+    t0 = time.perf_counter()
+    model = model or build_model(scene)
+    prob = PlateProblem(model)
+    opts = NewtonOptions(tolerance=scene.solver.tolerance,
+                         max_iterations=scene.solver.max_iterations,
+                         line_search=scene.solver.line_search,
+                         stability=scene.solver.stability,
+                         method=scene.solver.method)
+    n_inc = scene.loading.increments
+    strains = np.linspace(0.0, scene.loading.final_strain, n_inc + 1)
+    want_pos = "positions" in scene.output.fields
+    records = [None] * (n_inc + 1)
+    positions = np.full((n_inc + 1, model.n, 2), np.nan) if want_pos else None
+    u = model.X.ravel().copy()
+    prob.apply_prescribed(u)
+
+    status, message = "completed", "all increments converged"
+    rupture_strain = np.nan
+    bar = _progress(n_inc, progress)
+    u_prev, t_prev = None, None
+    t_done = 0.0
+    for n, target in enumerate(strains):
+        sub, cut = 0, 0
+        step = target - t_done
+        iters = 0
+        failed = None
+        while True:
+            t_try = min(t_done + step, target) if n else 0.0
+            saved, u_saved = prob.save(), u.copy()
+            prob.set_strain(t_try)
+            if u_prev is not None and scene.solver.predictor == "secant" and t_done > t_prev:
+                u += (u - u_prev) * ((t_try - t_done) / (t_done - t_prev))
+            prob.apply_prescribed(u)
+            rep = newton(prob, u, opts)
+            iters += rep.iterations
+            if rep.converged:
+                broken = _rupture(scene, model, prob, u)
+                if broken is not None and np.isnan(rupture_strain):
+                    rupture_strain = t_try
+                if broken is not None and scene.coating.on_rupture == "break":
+                    prob.rods = prob.rods.take(~broken)
+                    u[:] = u_saved
+                    prob.restore(saved[:2] + (prob.rods,) + saved[3:])
+                    continue  # re-solve the same step without the broken rods
+                u_prev, t_prev, t_done = u_saved, t_done, t_try
+                sub += 1
+                if broken is not None:   # on_rupture = "stop"
+                    failed = ("stopped", f"coating ruptured at strain {t_try:.4g}")
+                if t_done >= target - 1e-15 or failed:
+                    break
+                step = min(2 * step, target - t_done)
+                continue
+            u[:] = u_saved
+            prob.restore(saved)
+            cut += 1
+            if cut > scene.solver.max_cutbacks or n == 0:
+                failed = ("failed", f"increment {n} (strain {target:.4g}) did not converge "
+                          f"after {cut - 1} cut-backs: {rep.message}")
+                break
+            step /= 2
+        if failed and failed[0] == "failed":
+            records[n] = _record(model, prob, u, rep, iters, sub, cut, converged=False)
+            status, message = failed
+            break
+        records[n] = _record(model, prob, u, rep, iters, sub, cut, converged=True)
+        if want_pos:
+            positions[n] = u.reshape(-1, 2)
+        if bar is not None:
+            bar.update(1)
+        stop = failed[1] if failed else _requested_stop(scene, records[n])
+        if stop:
+            status, message = "stopped", stop
+            break
+    if bar is not None:
+        bar.close()
+    if status == "failed":
+        warnings.warn(f"micro solve failed: {message}", RuntimeWarning, stacklevel=2)
+    return make_dataset(scene, model, strains, records, positions,
+                        status=status, message=message, rupture_strain=rupture_strain,
+                        wall_time=time.perf_counter() - t0)
+
+
+def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
+    x = u.reshape(-1, 2)
+    d = model.d
+    pairs = prob.pairs(x)
+    g = prob.gradient(u).reshape(-1, 2)
+    rec = IncrementRecord()
+    share = 4.0 if model.quarter else 1.0     # modelled share of the full tow
+    rec["force"] = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
+    rec["reaction_bottom"] = (float(g[prob.on_bottom, 1].sum()) if not model.quarter
+                              else rec["force"])
+    if model.quarter:
+        thickness = 2 * prob.top
+        width = 2 * float((x[:, 0]).max() + d / 2)
+        rec["plate_contacts"] = int(np.sum(np.where(model.on_x[prob.on_top], 1, 2)))
+    else:
+        thickness = prob.top - prob.bottom
+        width = float(x[:, 0].max() - x[:, 0].min() + d)
+        rec["plate_contacts"] = int(prob.on_top.sum())
+    rec["thickness"], rec["width"] = thickness, width
+    area = np.pi * width * thickness / 4
+    rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
+    r, s, *_ = model.pair_terms(pairs, x)
+    touching = s < d
+    rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
+    vir = model.virial(x, pairs, prob.rods) * share
+    rec["stress_xx"], rec["stress_yy"], rec["stress_xy"] = vir / area
+    if prob.rods.size:
+        eps = model.rod_terms(prob.rods, x)[5]
+        rec["max_coating_strain"] = float(eps.max())
+        rec["max_coating_stress"] = float(model.scene.coating.modulus * max(eps.max(), 0.0))
+    else:
+        rec["max_coating_strain"] = rec["max_coating_stress"] = np.nan
+    rec["coating_rods"] = int(prob.rods.size)
+    rec["energy"] = share * model.energy(x, pairs, prob.rods)
+    rec["converged"] = int(converged)
+    rec["newton_iterations"] = int(iters)
+    rec["residual"] = float(rep.residual)
+    rec["substeps"] = int(substeps)
+    rec["cutbacks"] = int(cutbacks)
+    rec["negative_eigenvalues"] = int(rep.negative_eigenvalues)
+    rec["stable"] = int(rep.negative_eigenvalues == 0) if rep.negative_eigenvalues >= 0 else -1
+    rec["symmetry_deviation"] = _asymmetry(model, x)
+    return rec
+
+
+def _asymmetry(model, x):
+    """Largest distance [m] between a filament's mirror image and its reference partner."""
+    if model.quarter:
+        return 0.0
+    part = _partners(model)
+    dev = 0.0
+    for sign, idx in part:
+        dev = max(dev, float(np.max(np.abs(x * sign - x[idx]))))
+    return dev
+
+
+def _partners(model):
+    cached = getattr(model, "_partners_cache", None)
+    if cached is None:
+        from scipy.spatial import cKDTree
+        tree = cKDTree(model.X)
+        cached = []
+        for sign in (np.array([-1.0, 1.0]), np.array([1.0, -1.0])):
+            dist, idx = tree.query(model.X * sign)
+            if np.all(dist < 1e-6 * model.d):
+                cached.append((sign, idx))
+        model._partners_cache = cached
+    return cached
+
+
+def _rupture(scene, model, prob, u):
+    """Rods whose stress exceeds ``coating.strength`` (a mask), or None."""
+    strength = scene.coating.strength
+    if strength <= 0 or not prob.rods.size:
+        return None
+    eps = model.rod_terms(prob.rods, u.reshape(-1, 2))[5]
+    over = scene.coating.modulus * eps > strength
+    return over if over.any() else None
+
+
+def _requested_stop(scene, rec):
+    lim = scene.loading.stop_at_coating_stress
+    if lim > 0 and rec["max_coating_stress"] >= lim:
+        return f"max coating stress reached loading.stop_at_coating_stress = {lim:g} Pa"
+    lim = scene.loading.stop_at_force
+    if lim > 0 and rec["force"] >= lim:
+        return f"force reached loading.stop_at_force = {lim:g} N/m"
+    return ""
+
+
+def _progress(total, progress):
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not progress:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total + 1, desc="increments", unit="inc", leave=False)

@@ -1,0 +1,254 @@
+"""Filament centres of a tow cross-section, and the ordered coating chain.
+
+Every function returns centres in metres, in the frame of the tow's symmetry planes
+(x = 0 and y = 0). In the quarter model only centres with x >= 0, y >= 0 are returned;
+those lying on a plane (within 1e-9 d) are the shared filaments of the mirror halves.
+
+>>> import numpy as np
+>>> xy = square(0.8e-3, 0.1e-3, 10e-6, quarter=True)
+>>> len(xy)
+644
+>>> bool(np.all(xy >= 0))
+True
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+from .scene import Scene, SceneError
+
+__all__ = ["square", "hexagonal", "random", "from_csv", "filaments", "mirror",
+           "boundary_loop"]
+
+PLANE_TOL = 1e-9  #: fraction of d within which a centre lies on a symmetry plane
+
+
+def _inside(x, y, a, b, d):
+    """Centre inside the ellipse shrunk by d/2 (filament inside the tow)."""
+    return (x / (a - d / 2)) ** 2 + (y / (b - d / 2)) ** 2 <= 1.0 + 1e-12
+
+
+def _lattice(a, b, d, quarter, row_height, row_offset):
+    nj = int(math.floor((b - d / 2) / row_height)) + 1
+    ni = int(math.floor((a - d / 2) / d)) + 2
+    pts = []
+    for j in range(-nj, nj + 1):
+        y = j * row_height
+        off = row_offset * d if j % 2 else 0.0
+        i = np.arange(-ni, ni + 1)
+        x = i * d + off
+        keep = _inside(x, y, a, b, d)
+        if quarter:
+            keep &= (x >= -PLANE_TOL * d) & (y >= -PLANE_TOL * d)
+        pts += [(xx, y) for xx in x[keep]]
+    return np.array(pts, dtype=float).reshape(-1, 2)
+
+
+def square(a, b, d, quarter=True):
+    """The paper's square lattice: centres (i d, j d) inside the tow."""
+    return _lattice(a, b, d, quarter, d, 0.0)
+
+
+def hexagonal(a, b, d, quarter=True):
+    """Hexagonal close packing, rows along x, a row on y = 0 with a filament on x = 0."""
+    return _lattice(a, b, d, quarter, d * math.sqrt(3) / 2, 0.5)
+
+
+def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000):
+    """Non-overlapping random centres at a target fibre volume fraction of the ellipse.
+
+    Uniform random points are pushed apart (soft-disc relaxation with a growing
+    diameter) until no two discs overlap. In the quarter model centres stay at least
+    d/2 from the planes, so that no filament overlaps its mirror image; the result is
+    reproducible from ``seed``.
+    """
+    rng = np.random.default_rng(seed)
+    n_full = int(round(volume_fraction * 4 * a * b / d ** 2))
+    n = max(1, n_full // 4) if quarter else max(1, n_full)
+    ax, by = a - d / 2, b - d / 2
+    pts = []
+    while len(pts) < n:  # rejection sampling in the (quarter) ellipse
+        p = rng.uniform(-1, 1, size=(2 * n, 2))
+        p = p[(p ** 2).sum(1) <= 1]
+        if quarter:
+            p = np.abs(p)
+        pts.extend(p * (ax, by))
+    x = np.array(pts[:n])
+    target = d * (1 + 1e-6)
+    for sweep in range(max_sweeps):
+        grow = min(1.0, 0.7 + sweep / 300)
+        dia = target * grow
+        pairs = cKDTree(x).query_pairs(dia, output_type="ndarray")
+        if len(pairs):
+            r = x[pairs[:, 1]] - x[pairs[:, 0]]
+            s = np.linalg.norm(r, axis=1)
+            s = np.where(s > 0, s, 1e-3 * d)
+            push = 0.5 * (dia - s)[:, None] * r / s[:, None] * 1.02
+            np.add.at(x, pairs[:, 0], -push)
+            np.add.at(x, pairs[:, 1], push)
+        x = _project_into(x, ax, by, d, quarter)
+        if grow == 1.0 and (len(pairs) == 0 or _min_distance(x) >= d):
+            return x
+    raise SceneError(f"tow.volume_fraction = {volume_fraction}: the random packer found no "
+                     f"overlap-free arrangement of {n} filaments in {max_sweeps} sweeps; "
+                     "lower the volume fraction")
+
+
+def _project_into(x, ax, by, d, quarter):
+    rho = np.sqrt((x[:, 0] / ax) ** 2 + (x[:, 1] / by) ** 2)
+    out = rho > 1
+    x[out] /= rho[out, None]
+    if quarter:
+        np.maximum(x, d / 2 * (1 + 1e-6), out=x)
+    return x
+
+
+def _min_distance(x):
+    if len(x) < 2:
+        return np.inf
+    dist, _ = cKDTree(x).query(x, k=2)
+    return float(dist[:, 1].min())
+
+
+def from_csv(path, d, quarter=True):
+    """Centres from a CSV file with columns x, y in metres (a header line is allowed)."""
+    try:
+        data = np.genfromtxt(path, delimiter=",", dtype=float)
+    except (OSError, ValueError) as exc:
+        raise SceneError(f"tow.filaments = {str(path)!r} could not be read: {exc}") from None
+    data = np.atleast_2d(data)
+    data = data[~np.all(np.isnan(data), axis=1)]
+    if data.ndim != 2 or data.shape[1] < 2 or len(data) == 0 or np.isnan(data[:, :2]).any():
+        raise SceneError(f"tow.filaments = {str(path)!r} must hold rows 'x,y' of numbers [m]")
+    x = data[:, :2].copy()
+    if quarter and (x < -PLANE_TOL * d).any():
+        raise SceneError(f"tow.filaments = {str(path)!r}: with symmetry = 'quarter' every "
+                         "centre must have x >= 0 and y >= 0")
+    x[np.abs(x) < PLANE_TOL * d] = 0.0
+    check_no_overlap(x if not quarter else mirror(x, d)[0], d, where=f"tow.filaments = {str(path)!r}")
+    return x
+
+
+def check_no_overlap(x, d, where="filaments"):
+    if len(x) < 2:
+        return
+    pairs = cKDTree(x).query_pairs(d * (1 - 1e-6), output_type="ndarray")
+    if len(pairs):
+        i, j = pairs[0]
+        s = np.linalg.norm(x[i] - x[j])
+        raise SceneError(f"{where}: filaments {i} at {tuple(x[i])} and {j} at {tuple(x[j])} "
+                         f"overlap (centre distance {s:.4g} m < diameter {d} m); "
+                         f"{len(pairs)} overlapping pair(s) in all")
+
+
+def filaments(scene: Scene) -> np.ndarray:
+    """The modelled centres of a scene (the quarter's or the full tow's) [m]."""
+    a, b = scene.tow.semi_axes
+    d = scene.tow.fiber_diameter
+    quarter = scene.tow.symmetry == "quarter"
+    path = scene.filaments_path()
+    if path is not None:
+        return from_csv(path, d, quarter)
+    if scene.tow.packing == "square":
+        return square(a, b, d, quarter)
+    if scene.tow.packing == "hexagonal":
+        return hexagonal(a, b, d, quarter)
+    return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter)
+
+
+def mirror(x, d):
+    """The full tow from a quarter: (centres, owner, signs).
+
+    ``owner[p]`` is the quarter filament whose image full filament ``p`` is, and
+    ``signs[p]`` the (±1, ±1) reflection that maps it there. Filaments on a plane are
+    not duplicated: a filament on x = 0 is its own mirror across that plane.
+    """
+    on_x = np.abs(x[:, 0]) < PLANE_TOL * d
+    on_y = np.abs(x[:, 1]) < PLANE_TOL * d
+    idx = np.arange(len(x))
+    owners, signs = [idx], [np.tile([1.0, 1.0], (len(x), 1))]
+    for sx, sy, keep in ((-1, 1, ~on_x), (1, -1, ~on_y), (-1, -1, ~on_x & ~on_y)):
+        owners.append(idx[keep])
+        signs.append(np.tile([sx, sy], (keep.sum(), 1)).astype(float))
+    owner = np.concatenate(owners)
+    sign = np.concatenate(signs)
+    return x[owner] * sign, owner, sign
+
+
+def boundary_loop(x, d, alpha=None):
+    """Indices of the outer boundary filaments of a full cross-section, ordered CCW.
+
+    The boundary of the alpha shape: Delaunay triangles with circumradius <= alpha
+    are kept, and the boundary edges of their union are chained into loops; the loop
+    enclosing the largest area is the tow's outline. ``alpha`` defaults to 1.0 d for
+    lattices and grows (×1.25) until the outline holds every filament of the convex
+    hull, so it works for any aspect ratio and packing.
+    """
+    n = len(x)
+    centred = x - x.mean(0)
+    if n < 3 or np.linalg.matrix_rank(centred, tol=1e-6 * d) < 2:
+        # a single row (or column): the belt runs along both sides of it
+        axis = int(np.argmax(np.ptp(x, axis=0))) if n > 1 else 0
+        order = np.argsort(x[:, axis], kind="stable")
+        return np.concatenate([order, order[-2:0:-1]])
+    tri = Delaunay(x, qhull_options="Qbb Qc Qz Q12 QJ" if n < 6 else "Qbb Qc Qz Q12")
+    simp = tri.simplices
+    p = x[simp]
+    la = np.linalg.norm(p[:, 1] - p[:, 2], axis=1)
+    lb = np.linalg.norm(p[:, 0] - p[:, 2], axis=1)
+    lc = np.linalg.norm(p[:, 0] - p[:, 1], axis=1)
+    cross = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+             - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
+    area2 = np.abs(cross)
+    circ = la * lb * lc / np.maximum(2 * area2, 1e-300)
+    hull = set(np.unique(tri.convex_hull))
+    alpha = alpha or 1.0 * d
+    for _ in range(40):
+        keep = (circ <= alpha) & (area2 > 1e-12 * d * d)
+        loop = _outer_loop(simp[keep], cross[keep], x)
+        if loop is not None and hull.issubset(loop):
+            return np.array(loop)
+        alpha *= 1.25
+    raise RuntimeError("could not find the tow outline")  # unreachable for real inputs
+
+
+def _outer_loop(simp, cross, x):
+    if len(simp) == 0:
+        return None
+    s = simp.copy()
+    neg = cross < 0
+    s[neg] = s[neg][:, [0, 2, 1]]            # orient every triangle CCW
+    e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]])
+    key = e[:, 0].astype(np.int64) * len(x) + e[:, 1]
+    rkey = e[:, 1].astype(np.int64) * len(x) + e[:, 0]
+    boundary = e[~np.isin(key, rkey)]        # a directed edge whose twin is missing
+    nxt = {}
+    for u, v in boundary:
+        nxt.setdefault(u, []).append(v)
+    loops, used = [], set()
+    for start, _ in boundary:
+        if (start, nxt[start][0]) in used and all((start, v) in used for v in nxt[start]):
+            continue
+        loop, u = [start], start
+        while True:
+            cand = [v for v in nxt.get(u, []) if (u, v) not in used]
+            if not cand:
+                break
+            v = cand[0]
+            used.add((u, v))
+            if v == start:
+                break
+            loop.append(v)
+            u = v
+        loops.append(loop)
+    best = max(loops, key=lambda lp: _signed_area(x[lp]))
+    return best if _signed_area(x[best]) > 0 else None
+
+
+def _signed_area(p):
+    if len(p) < 3:
+        return -np.inf
+    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))

@@ -1,0 +1,87 @@
+"""Figures of a micro result (the paper's Figs. 4, 5 and 6), written as PNG files.
+
+matplotlib is imported only when a plot is asked for.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["micro_figures", "cross_section", "force_curve", "coating_curve"]
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def force_curve(ds, ax):
+    ok = ds.converged.values == 1
+    ax.plot(100 * ds.strain.values[ok], ds.force.values[ok] / 1e3, "o-", ms=3)
+    ax.set_xlabel("transverse strain [%]")
+    ax.set_ylabel("compressive force [kN/m]")
+    ax.set_title("Fig. 5: plate force, full tow")
+    ax.grid(alpha=0.3)
+
+
+def coating_curve(ds, ax):
+    ok = ds.converged.values == 1
+    ax.plot(100 * ds.strain.values[ok], ds.max_coating_stress.values[ok] / 1e6, "o-",
+            ms=3, color="C3")
+    ax.set_xlabel("transverse strain [%]")
+    ax.set_ylabel("max coating stress [MPa]")
+    ax.set_title("Fig. 6: coating stress")
+    ax.grid(alpha=0.3)
+
+
+def cross_section(ds, ax, model, strain=0.043):
+    """Reference (grey) and deformed (blue) filaments with the coating belt (red)."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
+    d = model.d
+    ok = np.flatnonzero(ds.converged.values == 1)
+    n = ok[np.argmin(np.abs(ds.strain.values[ok] - strain))]
+    x = np.stack([ds.x.values[n], ds.y.values[n]], axis=1)
+    for pts, style in ((model.X, dict(fc="none", ec="0.7", lw=0.3)),
+                       (x, dict(fc="C0", ec="C0", alpha=0.6, lw=0.3))):
+        ax.add_collection(PatchCollection([Circle(p, d / 2) for p in pts], **style))
+    rods = model.rods
+    if rods.size:
+        a, b = x[rods.i], rods.sj * x[rods.j]
+        for p, q in zip(a, b):
+            ax.plot([p[0], q[0]], [p[1], q[1]], color="C3", lw=1.2)
+    top = float(ds.thickness.values[n]) / 2 if model.quarter else float(x[:, 1].max() + d / 2)
+    ax.axhline(top, color="k", lw=1.5)
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"Fig. 4: cross-section at {100 * ds.strain.values[n]:.2f} % strain "
+                 "(grey: initial)")
+
+
+def micro_figures(ds, model, outdir) -> list[Path]:
+    """Write fig4_cross_section.png (needs positions), fig5_force.png, fig6_coating.png."""
+    plt = _plt()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    written = []
+    if "x" in ds:
+        aspect = np.ptp(model.X[:, 0]) / max(np.ptp(model.X[:, 1]), model.d)
+        fig, ax = plt.subplots(figsize=(12, max(2.5, 12 / aspect + 1)))
+        cross_section(ds, ax, model)
+        fig.tight_layout()
+        written.append(outdir / "fig4_cross_section.png")
+        fig.savefig(written[-1], dpi=150)
+        plt.close(fig)
+    for name, fn in (("fig5_force.png", force_curve), ("fig6_coating.png", coating_curve)):
+        fig, ax = plt.subplots(figsize=(5, 3.6))
+        fn(ds, ax)
+        fig.tight_layout()
+        written.append(outdir / name)
+        fig.savefig(written[-1], dpi=150)
+        plt.close(fig)
+    return written

@@ -1,0 +1,342 @@
+"""Scenes: the frozen, validated input of one micro solve.
+
+A scene is loaded from TOML (SI units throughout) and validated at the boundary:
+every error names the key, the value and what is allowed, and is raised before any
+work is done.
+
+>>> from multiscale_tow import Scene
+>>> scene = Scene.paper()
+>>> scene.tow.semi_axes
+(0.0008, 0.0001)
+>>> scene.replace({"loading.increments": 10}).loading.increments
+10
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+__all__ = ["Scene", "SceneError", "Tow", "Fiber", "Coating", "Contact", "Loading",
+           "Solver", "Output"]
+
+
+class SceneError(ValueError):
+    """An invalid scene: the message names the key, the value and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Tow:
+    semi_axes: tuple[float, float] = (0.8e-3, 0.1e-3)   #: a, b [m]
+    fiber_diameter: float = 10e-6                       #: [m]
+    packing: str = "square"                             #: square | hexagonal | random
+    volume_fraction: float = 0.6                        #: random packing target [1]
+    seed: int = 0                                       #: random packing seed
+    filaments: str = ""                                 #: CSV of centres x,y [m]
+    symmetry: str = "quarter"                           #: quarter | full
+
+
+@dataclass(frozen=True)
+class Fiber:
+    modulus: float = 400e9                   #: axial modulus E_f [Pa] (paper's contact law)
+    poisson_ratio: float = 0.2               #: nu_f [1]
+    transverse_modulus: float = 0.0          #: E_T [Pa]; 0 means "use modulus" (paper)
+    transverse_poisson_ratio: float = -1.0   #: nu_T [1]; < 0 means "use poisson_ratio"
+
+
+@dataclass(frozen=True)
+class Coating:
+    modulus: float = 3.0e9                   #: E_r [Pa]
+    thickness: float = 10e-6                 #: h [m]; 0 = no coating
+    compression_ratio: float = 0.0           #: rod stiffness in compression / tension
+    strength: float = 0.0                    #: rupture stress [Pa]; 0 = never ruptures
+    on_rupture: str = "stop"                 #: stop | break
+
+
+@dataclass(frozen=True)
+class Contact:
+    law: str = "linear"                      #: linear (paper eq. 1) | johnson
+    separation_stiffness_ratio: float = 0.1  #: k_sep / k
+
+
+@dataclass(frozen=True)
+class Loading:
+    final_strain: float = 0.05               #: thickness reduction / initial thickness
+    increments: int = 50
+    stop_at_coating_stress: float = 0.0      #: [Pa]; stop once exceeded, 0 = never
+    stop_at_force: float = 0.0               #: [N/m]; stop once exceeded, 0 = never
+
+
+@dataclass(frozen=True)
+class Solver:
+    tolerance: float = 1e-6                  #: max free residual / largest force
+    max_iterations: int = 300                #: Newton iterations per increment
+    max_cutbacks: int = 8                    #: halvings of an increment before giving up
+    predictor: str = "secant"                #: secant | constant
+    method: str = "minimise"                 #: minimise (stable path) | newton (any equilibrium)
+    line_search: bool = True                 #: energy back-tracking
+    stability: bool = True                   #: inertia of the tangent at each increment
+
+
+@dataclass(frozen=True)
+class Output:
+    fields: tuple[str, ...] = ("force", "coating")   #: add "positions" for centres
+
+
+_SECTIONS = {"tow": Tow, "fiber": Fiber, "coating": Coating, "contact": Contact,
+             "loading": Loading, "solver": Solver, "output": Output}
+
+_CHOICES = {
+    ("tow", "packing"): ("square", "hexagonal", "random"),
+    ("tow", "symmetry"): ("quarter", "full"),
+    ("contact", "law"): ("linear", "johnson"),
+    ("coating", "on_rupture"): ("stop", "break"),
+    ("solver", "predictor"): ("secant", "constant"),
+    ("solver", "method"): ("newton", "minimise"),
+}
+_OUTPUT_FIELDS = ("force", "coating", "positions")
+
+#: (section, key) -> (lower, upper, lower_inclusive); None = unbounded
+_RANGES = {
+    ("tow", "fiber_diameter"): (0.0, None, False),
+    ("tow", "volume_fraction"): (0.0, 0.80, False),
+    ("fiber", "modulus"): (0.0, None, False),
+    ("fiber", "poisson_ratio"): (-1.0, 0.5, False),
+    ("fiber", "transverse_modulus"): (0.0, None, True),
+    ("coating", "modulus"): (0.0, None, False),
+    ("coating", "thickness"): (0.0, None, True),
+    ("coating", "compression_ratio"): (0.0, 1.0, True),
+    ("coating", "strength"): (0.0, None, True),
+    ("contact", "separation_stiffness_ratio"): (0.0, 10.0, True),
+    ("loading", "final_strain"): (0.0, 0.6, False),
+    ("loading", "increments"): (1, 100000, True),
+    ("loading", "stop_at_coating_stress"): (0.0, None, True),
+    ("loading", "stop_at_force"): (0.0, None, True),
+    ("solver", "tolerance"): (0.0, 1e-2, False),
+    ("solver", "max_iterations"): (1, 10000, True),
+    ("solver", "max_cutbacks"): (0, 60, True),
+}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One micro problem: tow geometry, materials, contact law, loading, solver.
+
+    All quantities SI: metres, pascals, forces per metre of tow length (N/m).
+    """
+    tow: Tow = field(default_factory=Tow)
+    fiber: Fiber = field(default_factory=Fiber)
+    coating: Coating = field(default_factory=Coating)
+    contact: Contact = field(default_factory=Contact)
+    loading: Loading = field(default_factory=Loading)
+    solver: Solver = field(default_factory=Solver)
+    output: Output = field(default_factory=Output)
+    source: str = field(default="", compare=False)   #: directory relative paths refer to
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def paper(cls) -> "Scene":
+        """The paper's scene: a = 0.8 mm, b = 0.1 mm, d = 10 µm, square packing, quarter."""
+        return cls()
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "") -> "Scene":
+        """Build a scene from nested tables (as read from TOML), validating every key."""
+        if not isinstance(data, dict):
+            raise SceneError(f"a scene must be a table of sections, got {type(data).__name__}")
+        unknown = sorted(set(data) - set(_SECTIONS))
+        if unknown:
+            raise SceneError(f"unknown section [{unknown[0]}]; allowed sections: "
+                             f"{', '.join(_SECTIONS)}")
+        parts = {}
+        for name, klass in _SECTIONS.items():
+            table = data.get(name, {})
+            if not isinstance(table, dict):
+                raise SceneError(f"[{name}] must be a table, got {table!r}")
+            parts[name] = _build_section(name, klass, table)
+        scene = cls(**parts, source=source)
+        scene.validate()
+        return scene
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Scene":
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise SceneError(f"cannot read scene file {str(path)!r}: {exc.strerror}") from None
+        return cls.from_toml_text(text, source=str(path.resolve().parent))
+
+    @classmethod
+    def from_toml_text(cls, text: str, source: str = "") -> "Scene":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"scene is not valid TOML: {exc}") from None
+        return cls.from_dict(data, source=source)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        out = {}
+        for name in _SECTIONS:
+            section = getattr(self, name)
+            out[name] = {f.name: _plain(getattr(section, f.name)) for f in fields(section)}
+        return out
+
+    def to_toml(self) -> str:
+        """The scene as TOML text; ``Scene.from_toml_text(s.to_toml()) == s``."""
+        lines = []
+        for name, table in self.to_dict().items():
+            lines.append(f"[{name}]")
+            lines += [f"{key} = {_toml_value(value)}" for key, value in table.items()]
+            lines.append("")
+        return "\n".join(lines)
+
+    def replace(self, changes: dict[str, Any]) -> "Scene":
+        """A new scene with dotted keys changed, e.g. ``{"coating.thickness": 5e-6}``."""
+        data = self.to_dict()
+        for dotted, value in changes.items():
+            section, _, key = dotted.partition(".")
+            if section not in data or key not in data[section]:
+                raise SceneError(f"unknown scene key {dotted!r}")
+            data[section][key] = value
+        return Scene.from_dict(data, source=self.source)
+
+    # -- derived ------------------------------------------------------------------
+    @property
+    def contact_stiffness(self) -> float:
+        """k = π E L / (8 (1 − ν²)) [N/m per m of approach], paper eq. (1), L = 1 m."""
+        e, nu = self.contact_modulus
+        return math.pi * e / (8.0 * (1.0 - nu * nu))
+
+    @property
+    def contact_modulus(self) -> tuple[float, float]:
+        """(E, ν) used by the contact law: the transverse pair when given, else axial."""
+        e = self.fiber.transverse_modulus or self.fiber.modulus
+        nu = (self.fiber.transverse_poisson_ratio if self.fiber.transverse_poisson_ratio >= 0
+              else self.fiber.poisson_ratio)
+        return e, nu
+
+    def filaments_path(self) -> Path | None:
+        if not self.tow.filaments:
+            return None
+        p = Path(self.tow.filaments)
+        return p if p.is_absolute() or not self.source else Path(self.source) / p
+
+    # -- validation ---------------------------------------------------------------
+    def validate(self) -> None:
+        for (section, key), (lo, hi, inclusive) in _RANGES.items():
+            value = getattr(getattr(self, section), key)
+            _check_range(f"{section}.{key}", value, lo, hi, inclusive)
+        for (section, key), allowed in _CHOICES.items():
+            value = getattr(getattr(self, section), key)
+            if value not in allowed:
+                raise SceneError(f"{section}.{key} = {value!r} is not allowed; choose one of "
+                                 f"{', '.join(map(repr, allowed))}")
+        a, b = self.tow.semi_axes
+        for i, v in enumerate((a, b)):
+            _check_range(f"tow.semi_axes[{i}]", v, 0.0, None, False)
+        d = self.tow.fiber_diameter
+        if min(a, b) < d:
+            raise SceneError(f"tow.semi_axes = [{a}, {b}] m: both semi-axes must be at least "
+                             f"one fiber_diameter ({d} m)")
+        if a < b:
+            raise SceneError(f"tow.semi_axes = [{a}, {b}]: give the width semi-axis a first "
+                             "(a >= b; the plate compresses along b)")
+        nu_t = self.fiber.transverse_poisson_ratio
+        if nu_t >= 0.5:
+            raise SceneError(f"fiber.transverse_poisson_ratio = {nu_t} must be < 0.5")
+        for f in self.output.fields:
+            if f not in _OUTPUT_FIELDS:
+                raise SceneError(f"output.fields contains {f!r}; allowed: "
+                                 f"{', '.join(map(repr, _OUTPUT_FIELDS))}")
+        if self.tow.packing == "random" and not self.tow.filaments:
+            limit = _RANDOM_VF_LIMIT
+            if self.tow.volume_fraction > limit:
+                raise SceneError(f"tow.volume_fraction = {self.tow.volume_fraction} is above "
+                                 f"what the random packing reaches (at most {limit})")
+        path = self.filaments_path()
+        if path is not None and not path.is_file():
+            raise SceneError(f"tow.filaments = {self.tow.filaments!r}: file {str(path)!r} "
+                             "does not exist")
+
+
+#: highest fibre volume fraction (inside the ellipse) the random packer is allowed to aim at
+_RANDOM_VF_LIMIT = 0.75
+
+
+def _check_range(name, value, lo, hi, inclusive):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{name} = {value!r} must be a number")
+    if math.isnan(value) or math.isinf(value):
+        raise SceneError(f"{name} = {value!r} must be a finite number")
+    if lo is not None and (value < lo or (value == lo and not inclusive)):
+        op = ">=" if inclusive else ">"
+        raise SceneError(f"{name} = {value!r} is out of range: must be {op} {lo}"
+                         + (f" and <= {hi}" if hi is not None else ""))
+    if hi is not None and value > hi:
+        raise SceneError(f"{name} = {value!r} is out of range: must be <= {hi}")
+
+
+def _build_section(name, klass, table):
+    known = {f.name: f for f in fields(klass)}
+    unknown = sorted(set(table) - set(known))
+    if unknown:
+        raise SceneError(f"unknown key {name}.{unknown[0]}; allowed keys in [{name}]: "
+                         f"{', '.join(known)}")
+    kwargs = {}
+    for key, value in table.items():
+        default = known[key].default
+        if default is dataclasses.MISSING:
+            default = known[key].default_factory()
+        kwargs[key] = _coerce(f"{name}.{key}", value, default)
+    return klass(**kwargs)
+
+
+def _coerce(name, value, default):
+    """Check the TOML value against the type of the default; ints are accepted as floats."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise SceneError(f"{name} = {value!r} must be true or false")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise SceneError(f"{name} = {value!r} must be an integer")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(f"{name} = {value!r} must be a number")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise SceneError(f"{name} = {value!r} must be a string")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise SceneError(f"{name} = {value!r} must be a list")
+        if default and isinstance(default[0], float):
+            if len(value) != len(default):
+                raise SceneError(f"{name} = {value!r} must be a list of {len(default)} numbers")
+            return tuple(_coerce(f"{name}[{i}]", v, 0.0) for i, v in enumerate(value))
+        return tuple(_coerce(f"{name}[{i}]", v, "") for i, v in enumerate(value))
+    raise TypeError(default)
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _toml_value(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return str(value)
