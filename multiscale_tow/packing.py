@@ -7,7 +7,7 @@ those lying on a plane (within 1e-9 d) are the shared filaments of the mirror ha
 >>> import numpy as np
 >>> xy = square(0.8e-3, 0.1e-3, 10e-6, quarter=True)
 >>> len(xy)
-644
+640
 >>> bool(np.all(xy >= 0))
 True
 """

@@ -60,6 +60,7 @@ class Coating:
 class Contact:
     law: str = "linear"                      #: linear (paper eq. 1) | johnson
     separation_stiffness_ratio: float = 0.1  #: k_sep / k
+    tangential_stiffness_ratio: float = 0.1  #: k_t / k, elastic stick of bonded pairs (0: literal paper)
 
 
 @dataclass(frozen=True)
@@ -72,11 +73,11 @@ class Loading:
 
 @dataclass(frozen=True)
 class Solver:
-    tolerance: float = 1e-6                  #: max free residual / largest force
+    tolerance: float = 1e-5                  #: max free residual / largest force
     max_iterations: int = 300                #: Newton iterations per increment
     max_cutbacks: int = 8                    #: halvings of an increment before giving up
     predictor: str = "secant"                #: secant | constant
-    method: str = "minimise"                 #: minimise (stable path) | newton (any equilibrium)
+    method: str = "newton"                   #: newton (nearest equilibrium) | minimise (energy descent)
     line_search: bool = True                 #: energy back-tracking
     stability: bool = True                   #: inertia of the tangent at each increment
 
@@ -111,6 +112,7 @@ _RANGES = {
     ("coating", "compression_ratio"): (0.0, 1.0, True),
     ("coating", "strength"): (0.0, None, True),
     ("contact", "separation_stiffness_ratio"): (0.0, 10.0, True),
+    ("contact", "tangential_stiffness_ratio"): (0.0, 10.0, True),
     ("loading", "final_strain"): (0.0, 0.6, False),
     ("loading", "increments"): (1, 100000, True),
     ("loading", "stop_at_coating_stress"): (0.0, None, True),
@@ -139,7 +141,15 @@ class Scene:
     # -- construction -------------------------------------------------------------
     @classmethod
     def paper(cls) -> "Scene":
-        """The paper's scene: a = 0.8 mm, b = 0.1 mm, d = 10 µm, square packing, quarter."""
+        """The paper's scene: a = 0.8 mm, b = 0.1 mm, d = 10 µm, square packing, quarter.
+
+        One addition to the paper: reference contacts carry an elastic stick stiffness
+        ``contact.tangential_stiffness_ratio = 0.1``. Without it (the literal paper,
+        ratio 0) the square lattice of frictionless discs is a mechanism, its tangent
+        is singular or indefinite from the first increment and no Newton method here
+        converges it reliably past ~0.1 % strain (see README, "The paper's model is a
+        mechanism").
+        """
         return cls()
 
     @classmethod

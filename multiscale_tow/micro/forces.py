@@ -8,7 +8,7 @@ paper's laws is exactly eqs. (1)-(6).
 
 >>> import numpy as np
 >>> phi, f, kt = linear_contact(np.array([9e-6]), 10e-6, 1.0e11, 1.0e10, np.array([True]))
->>> float(f[0])     # k (s - d): 1e11 * (-1e-6)
+>>> round(float(f[0]), 6)     # k (s - d): 1e11 * (-1e-6)
 -100000.0
 """
 from __future__ import annotations
@@ -34,32 +34,30 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND):
 
     The stiffness jumps at ``s = d``, exactly where every pair of the reference
     lattice sits; Newton's method then cycles between the two slopes on round-off
-    sized displacements. The jump is therefore blended linearly over
-    ``|s − d| < band·d`` (1e-6 d by default): forces change by at most
-    ``(k − k_sep)·band·d/4``, i.e. a relative 1e-6 of a contact force at 0.1 % strain
-    of one filament, and the tangent becomes continuous.
+    sized displacements. The secant stiffness is therefore blended linearly over
+    ``|s − d| < band·d`` (1e-6 d by default): outside the band the law is exact,
+    inside it the force differs by at most ``(k − k_sep)·band·d/4`` and the tangent is
+    continuous at ``s = d``.
     """
     gap = s - d
     k_out = np.where(bonded, k_sep, 0.0)
     w = band * d
     dk = k_out - k
-    # values at the band edges
-    f_lo = -k * w - dk * w / 4
-    f_hi = k * w + 3 * dk * w / 4
-    e_lo = k * w * w / 2 + dk * ((0.0 - w ** 3) / 3 + w ** 3) / (4 * w)
-    e_hi = k * w * w / 2 + dk * ((8 * w ** 3 - w ** 3) / 3 - w ** 3) / (4 * w)
     lo, hi = gap <= -w, gap >= w
-    mid = ~lo & ~hi
-    gm = np.where(mid, gap, 0.0)
-    stiff = np.where(lo, k, np.where(hi, k_out, k + dk * (gm + w) / (2 * w)))
-    f = np.where(lo, f_lo + k * (gap + w),
-                 np.where(hi, f_hi + k_out * (gap - w),
-                          k * gm + dk * ((gm + w) ** 2 - w * w) / (4 * w)))
-    e = np.where(lo, e_lo + f_lo * (gap + w) + k * (gap + w) ** 2 / 2,
-                 np.where(hi, e_hi + f_hi * (gap - w) + k_out * (gap - w) ** 2 / 2,
-                          k * gm ** 2 / 2 + dk * (((gm + w) ** 3 - w ** 3) / 3 - w * w * gm)
-                          / (4 * w)))
-    # far from the band the law is exactly the paper's (energy up to a constant)
+    gm = np.clip(gap, -w, w)
+    # secant stiffness blended in the band, force = S(g) g: exact outside the band,
+    # zero at g = 0 (the reference lattice stays force-free), tangent continuous at 0
+    secant = k + dk * (gm + w) / (2 * w)
+    f = np.where(lo, k * gap, np.where(hi, k_out * gap, secant * gm))
+    stiff = np.where(lo, k, np.where(hi, k_out, secant + dk * gm / (2 * w)))
+
+    def prim(g):  # antiderivative of the band force
+        return k * g * g / 2 + dk * (g ** 3 / 3 + w * g * g / 2) / (2 * w)
+    # energy exact (½ k_out g²) on the open side, continuous through the band; on the
+    # contact side it differs from ½ k g² by a constant of order k (band d)²
+    e_band = k_out * w * w / 2 - (prim(w) - prim(gm))
+    e = np.where(hi, k_out * gap * gap / 2,
+                 np.where(lo, e_band + k * (gap * gap - w * w) / 2, e_band))
     return e, f, stiff
 
 

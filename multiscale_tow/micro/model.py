@@ -82,6 +82,7 @@ class Model:
     rod_stiffness: float       # E_r h L [N/m]
     johnson: JohnsonContact | None
     full_count: int            # filaments of the full tow
+    k_t: float = 0.0           # stick stiffness of bonded pairs [N/m per m]
 
     @property
     def n(self):
@@ -134,41 +135,59 @@ class Model:
                                             self.scene.coating.compression_ratio)
         return r, s, phi, dphi, ddphi, eps
 
+    def stick_terms(self, pairs, x):
+        """Elastic stick spring of bonded pairs: ½ k_t ((r − r₀)·n₀⊥)², r₀ the reference."""
+        r0 = pairs.sj * self.X[pairs.j] - self.X[pairs.i]
+        n = np.stack([-r0[:, 1], r0[:, 0]], axis=1) / np.linalg.norm(r0, axis=1)[:, None]
+        r = pairs.sj * x[pairs.j] - x[pairs.i]
+        slip = np.einsum("ij,ij->i", r - r0, n)
+        return n, slip
+
     def energy(self, x, pairs, rods):
         e = 0.0
         if pairs.size:
             e += float(np.dot(pairs.w, self.pair_terms(pairs, x)[2]))
+            if self.k_t > 0:
+                b = pairs.take(pairs.bonded)
+                e += float(np.dot(b.w, 0.5 * self.k_t * self.stick_terms(b, x)[1] ** 2))
         if rods.size:
             e += float(np.dot(rods.w, self.rod_terms(rods, x)[2]))
         return e
 
     def gradient_and_tangent(self, x, pairs, rods, tangent=True):
         """Energy, gradient (N, 2) [N/m] and the tangent as COO triplets (2N dofs)."""
-        sets = []
         energy = 0.0
+        sets = []   # (elements, dE/dr (n, 2), d²E/dr² (n, 2, 2) or None)
         for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
-            if elems.size:
-                r, s, phi, dphi, ddphi = terms(elems, x)[:5]
-                energy += float(np.dot(elems.w, phi))
-                sets.append((elems, r, s, dphi, ddphi))
-        g = np.zeros((self.n, 2))
-        rows, cols, vals = [], [], []
-        for elems, r, s, dphi, ddphi in sets:
+            if not elems.size:
+                continue
+            r, s, phi, dphi, ddphi = terms(elems, x)[:5]
             w = elems.w
+            energy += float(np.dot(w, phi))
             safe = np.maximum(s, 1e-12 * self.d)
             t = r / safe[:, None]
-            f = (w * dphi)[:, None] * t          # dE/dr
+            kmat = None
+            if tangent:
+                # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
+                a, b = w * ddphi, w * dphi / safe
+                kxy = (a - b) * t[:, 0] * t[:, 1]
+                kmat = np.stack([b + (a - b) * t[:, 0] ** 2, kxy, kxy,
+                                 b + (a - b) * t[:, 1] ** 2], axis=1).reshape(-1, 2, 2)
+            sets.append((elems, (w * dphi)[:, None] * t, kmat))
+        if self.k_t > 0 and pairs.size:
+            bp = pairs.take(pairs.bonded)
+            n, slip = self.stick_terms(bp, x)
+            energy += float(np.dot(bp.w, 0.5 * self.k_t * slip ** 2))
+            kmat = ((bp.w * self.k_t)[:, None, None] * n[:, :, None] * n[:, None, :]
+                    if tangent else None)
+            sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, kmat))
+        g = np.zeros((self.n, 2))
+        rows, cols, vals = [], [], []
+        for elems, f, kmat in sets:
             np.add.at(g, elems.i, -f)
             np.add.at(g, elems.j, f * elems.sj)
             if not tangent:
                 continue
-            # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
-            a = w * ddphi
-            b = w * dphi / safe
-            kxx = b + (a - b) * t[:, 0] ** 2
-            kyy = b + (a - b) * t[:, 1] ** 2
-            kxy = (a - b) * t[:, 0] * t[:, 1]
-            kmat = np.stack([kxx, kxy, kxy, kyy], axis=1).reshape(-1, 2, 2)
             ends = ((elems.i, -np.ones_like(elems.sj)), (elems.j, elems.sj))
             for na, sa in ends:
                 for nb, sb in ends:
@@ -196,15 +215,24 @@ class Model:
 
     # -- homogenised output ------------------------------------------------------
     def virial(self, x, pairs, rods):
-        """Σ w φ'(s) s t⊗t over all interactions [N]: (xx, yy, xy); tension positive."""
+        """Σ (dE/dr) ⊗ r over all interactions [N]: (xx, yy, xy sym.); tension positive."""
         out = np.zeros(3)
         for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
             if elems.size:
                 r, s, _, dphi, _ = terms(elems, x)[:5]
-                c = elems.w * dphi / np.maximum(s, 1e-12 * self.d)
-                out += [np.dot(c, r[:, 0] ** 2), np.dot(c, r[:, 1] ** 2),
-                        np.dot(c, r[:, 0] * r[:, 1])]
+                f = (elems.w * dphi / np.maximum(s, 1e-12 * self.d))[:, None] * r
+                out += _dyad(f, r)
+        if self.k_t > 0 and pairs.size:
+            bp = pairs.take(pairs.bonded)
+            n, slip = self.stick_terms(bp, x)
+            r = bp.sj * x[bp.j] - x[bp.i]
+            out += _dyad((bp.w * self.k_t * slip)[:, None] * n, r)
         return out
+
+
+def _dyad(f, r):
+    return np.array([np.dot(f[:, 0], r[:, 0]), np.dot(f[:, 1], r[:, 1]),
+                     0.5 * (np.dot(f[:, 0], r[:, 1]) + np.dot(f[:, 1], r[:, 0]))])
 
 
 def _images_near_planes(x, on_x, on_y, cutoff):
@@ -273,6 +301,8 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
         loop = packing.boundary_loop(full, d)
         edges = np.stack([loop, np.roll(loop, -1)], axis=1)
         edges = edges[edges[:, 0] != edges[:, 1]]
+        if not quarter:
+            edges = _symmetrise_edges(full, edges, d)
         s0 = np.linalg.norm(full[edges[:, 1]] - full[edges[:, 0]], axis=1)
         rods = _from_full_edges(edges, owner, sign, mult, s0, False)
     else:
@@ -281,7 +311,32 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
     return Model(scene=scene, X=X, on_x=on_x, on_y=on_y, mult=mult, quarter=quarter,
                  rods=rods, bonded=bonded, d=d, k=k, k_sep=k_sep,
                  rod_stiffness=scene.coating.modulus * h, johnson=johnson,
-                 full_count=len(full))
+                 full_count=len(full),
+                 k_t=scene.contact.tangential_stiffness_ratio * k)
+
+
+def _symmetrise_edges(x, edges, d):
+    """Make the belt of a mirror-symmetric tow mirror-symmetric too.
+
+    The alpha shape of a lattice is not unique (a square's diagonal can go either
+    way), so the outline found for the whole tow need not be symmetric even when
+    the filaments are. The quarter model sees only the belt of its own quadrant; for
+    the full model to be the same tow, the first quadrant's belt (edges with an end
+    there) is reflected into the other three. Asymmetric tows are left as they are.
+    """
+    tree = cKDTree(x)
+    tol = 1e-6 * d
+    images = []
+    for sign in ((-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)):
+        dist, idx = tree.query(x * sign)
+        if dist.max() > tol:
+            return edges
+        images.append(idx)
+    first = np.all(x >= -tol, axis=1)
+    keep = edges[first[edges[:, 0]] | first[edges[:, 1]]]
+    allm = [keep] + [img[keep] for img in images]
+    und = np.sort(np.concatenate(allm), axis=1)
+    return np.unique(und, axis=0)
 
 
 def _merge_full(pairs):

@@ -17,17 +17,17 @@ tenfold when the factorisation fails; it shrinks again after good steps. The ste
 capped at ``max_step`` per dof and accepted by a back-tracking (Armijo) line search
 on a merit function. Two methods:
 
-* ``"minimise"`` (default): the merit is the energy and λ also grows until the
-  shifted tangent is positive definite, so every step descends and the iteration
-  leaves unstable equilibria: the paper's lattice buckles (rows slide) within the
-  first increments and the path followed is the stable one. Measured on the paper
-  scene, its force at 4.3 % strain agrees to 5 digits between 50 and 100
-  increments and between tolerances 1e-6 and 1e-8.
-* ``"newton"``: the merit is ½|g|², so Newton's method heads for the nearest
-  equilibrium, stable or not (the unbuckled, mirror-symmetric path of the lattice).
-  On the paper's lattice that path crosses one bifurcation after another and
-  Newton stalls near them (seen at 0.3 % strain): use it on stable models, or to
-  show the unstable branch.
+* ``"newton"`` (default): the merit is ½|g|², so Newton's method heads for the
+  nearest equilibrium, stable or not; the inertia below says which.
+* ``"minimise"``: the merit is the energy and λ also grows until the shifted
+  tangent is positive definite, so every step descends and the iteration leaves
+  unstable equilibria. Near a saddle it converges only linearly.
+
+On the paper scene with the default stick stiffness both give the same force at
+4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
+mechanism) neither converges reliably: Newton stalls at the bifurcations of the
+symmetric path from ~0.2 % strain, the descent stalls at saddles; the run then
+stops with a message.
 
 The shift changes the path to the solution, never the solution: convergence is
 judged on the unshifted residual.
@@ -54,14 +54,14 @@ __all__ = ["NewtonOptions", "StepReport", "newton", "inertia"]
 
 @dataclass(frozen=True)
 class NewtonOptions:
-    tolerance: float = 1e-6        # max |residual| / max |force|
+    tolerance: float = 1e-5        # max |residual| / max |force|
     max_iterations: int = 300
     line_search: bool = True
     stability: bool = True
     shift0: float = 1e-10          # initial λ (relative to the stiffness scale)
     max_step: float = 0.25         # largest step per dof, in units of problem.length
     stability_shift: float = 1e-9  # eigenvalues below −shift·k count as negative
-    method: str = "minimise"       # minimise: energy descent | newton: equilibrium path
+    method: str = "newton"         # newton: equilibrium path | minimise: energy descent
 
 
 @dataclass

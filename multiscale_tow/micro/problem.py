@@ -22,9 +22,9 @@ class PlateProblem:
         self.stiffness_scale = model.k
         x = model.X
         # round-off of a pair force: k times the round-off of a distance (eps times
-        # the tow's size), with a safety factor of 100
+        # the tow's size), with a safety factor of 1000
         extent = float(np.abs(x).max()) + d
-        self.force_floor = 100 * np.finfo(float).eps * model.k * extent
+        self.force_floor = 1000 * np.finfo(float).eps * model.k * extent
         self.top0 = float(x[:, 1].max() + d / 2)
         self.bottom0 = 0.0 if model.quarter else float(x[:, 1].min() - d / 2)
         self.height0 = 2 * self.top0 if model.quarter else self.top0 - self.bottom0

@@ -14,6 +14,8 @@ __all__ = ["make_dataset", "write_netcdf", "VARIABLES"]
 #: name -> (units, long_name, dtype)
 VARIABLES = {
     "force": ("N/m", "compressive plate force per metre of tow length, full tow", float),
+    "bottom_force": ("N/m", "compressive force on the bottom plate (full model; the "
+                     "mirror plate in the quarter model)", float),
     "max_coating_stress": ("Pa", "maximum tensile stress in the coating belt", float),
     "max_coating_strain": ("1", "maximum Green strain in the coating belt", float),
     "contacts": ("1", "filament-filament contacts in the full tow", np.int32),

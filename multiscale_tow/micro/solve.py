@@ -127,7 +127,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     rec = IncrementRecord()
     share = 4.0 if model.quarter else 1.0     # modelled share of the full tow
     rec["force"] = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
-    rec["reaction_bottom"] = (float(g[prob.on_bottom, 1].sum()) if not model.quarter
+    rec["bottom_force"] = (float(g[prob.on_bottom, 1].sum()) if not model.quarter
                               else rec["force"])
     if model.quarter:
         thickness = 2 * prob.top
@@ -141,7 +141,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     area = np.pi * width * thickness / 4
     rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
     r, s, *_ = model.pair_terms(pairs, x)
-    touching = s < d
+    touching = s < d * (1 - 1e-9)        # not round-off touching of the lattice
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
     vir = model.virial(x, pairs, prob.rods) * share
     rec["stress_xx"], rec["stress_yy"], rec["stress_xy"] = vir / area
@@ -170,8 +170,10 @@ def _asymmetry(model, x):
         return 0.0
     part = _partners(model)
     dev = 0.0
+    # about the centroid: a free rigid translation (frictionless plates) is no asymmetry
+    xc = x - x.mean(0) * (1.0, 0.0)
     for sign, idx in part:
-        dev = max(dev, float(np.max(np.abs(x * sign - x[idx]))))
+        dev = max(dev, float(np.max(np.abs(xc * sign - xc[idx]))))
     return dev
 
 

@@ -1,0 +1,22 @@
+import numpy as np
+import pytest
+
+from multiscale_tow import Scene
+
+
+@pytest.fixture
+def write_csv(tmp_path):
+    def _write(points, name="filaments.csv"):
+        path = tmp_path / name
+        np.savetxt(path, np.asarray(points), delimiter=",", header="x,y", comments="")
+        return path
+    return _write
+
+
+def column_scene(path, n_quarter, **changes):
+    """A column of filaments on x = 0 (quarter model), no coating."""
+    base = {"tow.filaments": str(path), "coating.thickness": 0.0,
+            "tow.semi_axes": [0.1e-3, 0.1e-3], "loading.final_strain": 0.01,
+            "loading.increments": 4}
+    base.update(changes)
+    return Scene.paper().replace(base)
