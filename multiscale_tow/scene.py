@@ -74,7 +74,7 @@ class Loading:
 @dataclass(frozen=True)
 class Solver:
     tolerance: float = 1e-5                  #: max free residual / largest force
-    max_iterations: int = 300                #: Newton iterations per increment
+    max_iterations: int = 25                 #: Newton iterations before a cut-back
     max_cutbacks: int = 8                    #: halvings of an increment before giving up
     predictor: str = "secant"                #: secant | constant
     method: str = "newton"                   #: newton (nearest equilibrium) | minimise (energy descent)

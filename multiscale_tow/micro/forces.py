@@ -26,7 +26,7 @@ __all__ = ["linear_contact", "JohnsonContact", "coating_rod"]
 KINK_BAND = 1e-6
 
 
-def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND):
+def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
     """Paper eq. (1) plus the separation ("fuzz") spring.
 
     ``k (s - d)`` when ``s < d``; ``k_sep (s - d)`` when ``s > d`` for pairs that
@@ -50,6 +50,8 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND):
     secant = k + dk * (gm + w) / (2 * w)
     f = np.where(lo, k * gap, np.where(hi, k_out * gap, secant * gm))
     stiff = np.where(lo, k, np.where(hi, k_out, secant + dk * gm / (2 * w)))
+    if not energy:
+        return None, f, stiff
 
     def prim(g):  # antiderivative of the band force
         return k * g * g / 2 + dk * (g ** 3 / 3 + w * g * g / 2) / (2 * w)

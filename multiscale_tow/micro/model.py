@@ -119,16 +119,17 @@ class Model:
         return found
 
     # -- evaluation -----------------------------------------------------------------
-    def pair_terms(self, pairs, x):
+    def pair_terms(self, pairs, x, energy=True):
         r = pairs.sj * x[pairs.j] - x[pairs.i]
         s = np.sqrt(np.einsum("ij,ij->i", r, r))
         if self.johnson is not None:
             phi, dphi, ddphi = self.johnson(s, pairs.bonded)
         else:
-            phi, dphi, ddphi = linear_contact(s, self.d, self.k, self.k_sep, pairs.bonded)
+            phi, dphi, ddphi = linear_contact(s, self.d, self.k, self.k_sep, pairs.bonded,
+                                              energy=energy)
         return r, s, phi, dphi, ddphi
 
-    def rod_terms(self, rods, x):
+    def rod_terms(self, rods, x, energy=True):
         r = rods.sj * x[rods.j] - x[rods.i]
         s = np.sqrt(np.einsum("ij,ij->i", r, r))
         phi, dphi, ddphi, eps = coating_rod(s, rods.s_ref, self.rod_stiffness,
@@ -137,81 +138,85 @@ class Model:
 
     def stick_terms(self, pairs, x):
         """Elastic stick spring of bonded pairs: ½ k_t ((r − r₀)·n₀⊥)², r₀ the reference."""
-        r0 = pairs.sj * self.X[pairs.j] - self.X[pairs.i]
-        n = np.stack([-r0[:, 1], r0[:, 0]], axis=1) / np.linalg.norm(r0, axis=1)[:, None]
+        cache = getattr(self, "_stick_cache", None)
+        if cache is None or cache[0] is not pairs.i:
+            r0 = pairs.sj * self.X[pairs.j] - self.X[pairs.i]
+            n = np.stack([-r0[:, 1], r0[:, 0]], axis=1) / np.linalg.norm(r0, axis=1)[:, None]
+            self._stick_cache = cache = (pairs.i, r0, n)
+        _, r0, n = cache
         r = pairs.sj * x[pairs.j] - x[pairs.i]
         slip = np.einsum("ij,ij->i", r - r0, n)
         return n, slip
 
-    def energy(self, x, pairs, rods):
-        e = 0.0
-        if pairs.size:
-            e += float(np.dot(pairs.w, self.pair_terms(pairs, x)[2]))
-            if self.k_t > 0:
-                b = pairs.take(pairs.bonded)
-                e += float(np.dot(b.w, 0.5 * self.k_t * self.stick_terms(b, x)[1] ** 2))
-        if rods.size:
-            e += float(np.dot(rods.w, self.rod_terms(rods, x)[2]))
-        return e
+    def element_terms(self, x, pairs, rods, tangent=True, energy=True):
+        """Per-element dofs, dE/d(dofs) and d²E/d(dofs)² of every interaction.
 
-    def gradient_and_tangent(self, x, pairs, rods, tangent=True):
-        """Energy, gradient (N, 2) [N/m] and the tangent as COO triplets (2N dofs)."""
-        energy = 0.0
-        sets = []   # (elements, dE/dr (n, 2), d²E/dr² (n, 2, 2) or None)
+        Returns (energy or None, blocks) with one block per kind of interaction:
+        ``(dofs (E, 4), grad (E, 4), hess (E, 4, 4) or None)``; the element dofs are
+        (x_i, y_i, x_j, y_j) and ``r = s_j x_j − x_i``.
+        """
+        total = 0.0 if energy else None
+        blocks = []
+        sets = []
         for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
             if not elems.size:
                 continue
-            r, s, phi, dphi, ddphi = terms(elems, x)[:5]
+            r, s, phi, dphi, ddphi = terms(elems, x, energy=energy)[:5]
             w = elems.w
-            energy += float(np.dot(w, phi))
+            if energy:
+                total += float(np.dot(w, phi))
             safe = np.maximum(s, 1e-12 * self.d)
             t = r / safe[:, None]
             kmat = None
             if tangent:
                 # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
                 a, b = w * ddphi, w * dphi / safe
-                kxy = (a - b) * t[:, 0] * t[:, 1]
-                kmat = np.stack([b + (a - b) * t[:, 0] ** 2, kxy, kxy,
-                                 b + (a - b) * t[:, 1] ** 2], axis=1).reshape(-1, 2, 2)
+                kmat = (a - b)[:, None, None] * t[:, :, None] * t[:, None, :]
+                kmat[:, 0, 0] += b
+                kmat[:, 1, 1] += b
             sets.append((elems, (w * dphi)[:, None] * t, kmat))
-        if self.k_t > 0 and pairs.size:
-            bp = pairs.take(pairs.bonded)
+        if self.k_t > 0 and self.bonded.size:
+            bp = self.bonded
             n, slip = self.stick_terms(bp, x)
-            energy += float(np.dot(bp.w, 0.5 * self.k_t * slip ** 2))
+            if energy:
+                total += float(np.dot(bp.w, 0.5 * self.k_t * slip ** 2))
             kmat = ((bp.w * self.k_t)[:, None, None] * n[:, :, None] * n[:, None, :]
                     if tangent else None)
             sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, kmat))
-        g = np.zeros((self.n, 2))
-        rows, cols, vals = [], [], []
         for elems, f, kmat in sets:
-            np.add.at(g, elems.i, -f)
-            np.add.at(g, elems.j, f * elems.sj)
-            if not tangent:
-                continue
-            ends = ((elems.i, -np.ones_like(elems.sj)), (elems.j, elems.sj))
-            for na, sa in ends:
-                for nb, sb in ends:
-                    blk = sa[:, :, None] * kmat * sb[:, None, :]
-                    ra = 2 * na[:, None] + np.arange(2)
-                    cb = 2 * nb[:, None] + np.arange(2)
-                    rows.append(np.repeat(ra, 2, axis=1).ravel())
-                    cols.append(np.tile(cb, (1, 2)).ravel())
-                    vals.append(blk.reshape(-1))
-        if tangent and rows:
-            trip = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
+            dofs = np.stack([2 * elems.i, 2 * elems.i + 1, 2 * elems.j, 2 * elems.j + 1], 1)
+            sv = np.concatenate([-np.ones_like(elems.sj), elems.sj], axis=1)
+            grad = f[:, [0, 1, 0, 1]] * sv
+            hess = None
+            if tangent:
+                hess = ((sv[:, :, None] * sv[:, None, :])
+                        * kmat[:, [0, 1, 0, 1]][:, :, [0, 1, 0, 1]])
+            blocks.append((dofs, grad, hess))
+        return total, blocks
+
+    def gradient(self, blocks):
+        """Assemble the gradient (2N,) [N/m] from element blocks."""
+        if not blocks:
+            return np.zeros(2 * self.n)
+        dofs = np.concatenate([b[0].ravel() for b in blocks])
+        vals = np.concatenate([b[1].ravel() for b in blocks])
+        return np.bincount(dofs, weights=vals, minlength=2 * self.n)
+
+    def energy(self, x, pairs, rods):
+        return self.element_terms(x, pairs, rods, tangent=False)[0]
+
+    def gradient_and_tangent(self, x, pairs, rods, tangent=True):
+        """Energy, gradient (N, 2) [N/m] and the tangent as COO triplets (2N dofs)."""
+        energy, blocks = self.element_terms(x, pairs, rods, tangent=tangent)
+        g = self.gradient(blocks).reshape(-1, 2)
+        if tangent and blocks:
+            rows = np.concatenate([np.repeat(b[0], 4, axis=1).ravel() for b in blocks])
+            cols = np.concatenate([np.tile(b[0], (1, 4)).ravel() for b in blocks])
+            vals = np.concatenate([b[2].ravel() for b in blocks])
+            trip = (rows, cols, vals)
         else:
             trip = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
         return energy, g, trip
-
-    def tangent_matrix(self, trip, free):
-        """The tangent restricted to the free dofs (boolean mask over 2N) as CSC."""
-        idx = -np.ones(2 * self.n, dtype=np.int64)
-        idx[free] = np.arange(int(free.sum()))
-        r, c, v = trip
-        ri, ci = idx[r], idx[c]
-        keep = (ri >= 0) & (ci >= 0)
-        m = int(free.sum())
-        return sp.csc_matrix((v[keep], (ri[keep], ci[keep])), shape=(m, m))
 
     # -- homogenised output ------------------------------------------------------
     def virial(self, x, pairs, rods):
@@ -222,8 +227,8 @@ class Model:
                 r, s, _, dphi, _ = terms(elems, x)[:5]
                 f = (elems.w * dphi / np.maximum(s, 1e-12 * self.d))[:, None] * r
                 out += _dyad(f, r)
-        if self.k_t > 0 and pairs.size:
-            bp = pairs.take(pairs.bonded)
+        if self.k_t > 0 and self.bonded.size:
+            bp = self.bonded
             n, slip = self.stick_terms(bp, x)
             r = bp.sj * x[bp.j] - x[bp.i]
             out += _dyad((bp.w * self.k_t * slip)[:, None] * n, r)

@@ -55,13 +55,14 @@ __all__ = ["NewtonOptions", "StepReport", "newton", "inertia"]
 @dataclass(frozen=True)
 class NewtonOptions:
     tolerance: float = 1e-5        # max |residual| / max |force|
-    max_iterations: int = 300
+    max_iterations: int = 25
     line_search: bool = True
     stability: bool = True
     shift0: float = 1e-10          # initial λ (relative to the stiffness scale)
     max_step: float = 0.25         # largest step per dof, in units of problem.length
     stability_shift: float = 1e-9  # eigenvalues below −shift·k count as negative
     method: str = "newton"         # newton: equilibrium path | minimise: energy descent
+    nonmonotone: int = 5           # full steps are accepted against the worst of this many merits
 
 
 @dataclass
@@ -102,13 +103,16 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     """Minimise the problem's energy from ``u`` (modified in place) at the current load."""
     k = problem.stiffness_scale
     shift = opts.shift0
-    energy, g, K = problem.evaluate(u)
+    need_energy = opts.method == "minimise"
+    energy, g, K = problem.evaluate(u, energy=need_energy)
     res = np.inf
+    eye = None
+    history = []      # merits of the last iterations (non-monotone line search)
     for it in range(1, opts.max_iterations + 1):
         if problem.update_constraints(u, g, release=False):
-            energy, g, K = problem.evaluate(u)
+            energy, g, K = problem.evaluate(u, energy=need_energy)
         free = problem.free
-        gf = g[free]
+        gf = np.where(free, g, 0.0)
         scale = max(float(np.max(np.abs(g))) if g.size else 0.0, problem.force_floor)
         res_abs = float(np.max(np.abs(gf))) if gf.size else 0.0
         res = res_abs / scale
@@ -117,16 +121,18 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         # the floor is the round-off of the force sums (problem.force_floor)
         if res <= opts.tolerance or res_abs <= problem.force_floor:
             if problem.update_constraints(u, g, release=True):
-                energy, g, K = problem.evaluate(u)
+                energy, g, K = problem.evaluate(u, energy=need_energy)
                 continue
-            report = StepReport(True, it - 1, res, energy=energy)
-            if opts.stability and gf.size:
-                shifted = K + opts.stability_shift * k * sp.eye(K.shape[0], format="csc")
-                report.negative_eigenvalues = inertia(shifted)[1]
+            report = StepReport(True, it - 1, res, energy=energy if need_energy else np.nan)
+            if opts.stability and free.any():
+                if eye is None:
+                    eye = sp.eye(K.shape[0], format="csc")
+                report.negative_eigenvalues = inertia(K + opts.stability_shift * k * eye)[1]
             return report
-        if not gf.size:
-            return StepReport(True, it - 1, res, energy=energy)
-        eye = sp.eye(K.shape[0], format="csc")
+        if not free.any():
+            return StepReport(True, it - 1, res)
+        if eye is None:
+            eye = sp.eye(K.shape[0], format="csc")
         for _ in range(30):
             lu, nneg = inertia(K + shift * k * eye)
             if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
@@ -135,33 +141,46 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         else:
             return StepReport(False, it, res, "the tangent could not be factorised "
                               "by any shift")
-        du = np.zeros_like(u)
-        du[free] = lu.solve(-gf)
+        du = lu.solve(-gf)
+        du[~free] = 0.0
         if not np.all(np.isfinite(du)):
             return StepReport(False, it, res, "the linear solve returned NaN")
         big = np.max(np.abs(du))
         cap = opts.max_step * problem.length
         shrink = min(1.0, cap / big) if big > 0 else 1.0
         du *= shrink
-        alpha = 1.0
-        if opts.line_search:
-            if opts.method == "minimise":
-                slope = float(np.dot(g, du))
-                merit0, merit = energy, problem.energy
+        if opts.method == "minimise":
+            slope = float(np.dot(g, du))
+            merit0 = energy
+        else:
+            merit0 = 0.5 * float(np.dot(gf, gf))
+            slope = -2 * merit0 * shrink
+        history = (history + [merit0])[-opts.nonmonotone:]
+        ref = max(history)
+        # the full step is tried with a complete evaluation, reused when accepted
+        trial = u + du
+        e_t, g_t, K_t = problem.evaluate(trial, energy=need_energy)
+        merit_t = e_t if need_energy else 0.5 * float(np.sum(np.where(free, g_t, 0.0) ** 2))
+        if not opts.line_search or merit_t <= ref + 1e-4 * slope + 1e-14 * abs(merit0):
+            u[:] = trial
+            energy, g, K = e_t, g_t, K_t
+            shift = max(shift / 10, opts.shift0)
+            continue
+        alpha = 0.5
+        for _ in range(30):
+            trial = u + alpha * du
+            if need_energy:
+                merit_t = problem.energy(trial)
             else:
-                merit0 = 0.5 * float(np.dot(gf, gf))
-                slope = -2 * merit0 * shrink
-                merit = lambda v: 0.5 * float(np.sum(problem.gradient(v)[free] ** 2))
-            for _ in range(30):
-                if merit(u + alpha * du) <= merit0 + 1e-4 * alpha * slope + 1e-14 * abs(merit0):
-                    break
-                alpha *= 0.5
-            else:
-                shift = max(shift * 10, 1e-6)
-                continue
+                merit_t = 0.5 * float(np.sum(np.where(free, problem.gradient(trial), 0.0) ** 2))
+            if merit_t <= merit0 + 1e-4 * alpha * slope + 1e-14 * abs(merit0):
+                break
+            alpha *= 0.5
+        else:
+            shift = max(shift * 10, 1e-6)
+            continue
         u += alpha * du
-        shift = max(shift / 10, opts.shift0) if alpha == 1.0 else shift
-        energy, g, K = problem.evaluate(u)
+        energy, g, K = problem.evaluate(u, energy=need_energy)
     return StepReport(False, opts.max_iterations, res,
                       f"no convergence in {opts.max_iterations} Newton iterations "
                       f"(residual {res:.3g} of the force scale)")

@@ -8,6 +8,7 @@ and leaves it when the plate would have to pull it).
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from .model import Model, Pairs
 
@@ -101,15 +102,32 @@ class PlateProblem:
         x = u.reshape(-1, 2)
         return self.model.energy(x, self.pairs(x), self.rods)
 
-    def evaluate(self, u):
+    def evaluate(self, u, energy=True):
+        """Energy, gradient (2N,) and the tangent (2N × 2N, CSC).
+
+        Rows and columns of prescribed dofs are replaced by ``k`` on the diagonal, so
+        the matrix keeps one sparsity pattern while the active set changes and its
+        inertia is that of the tangent on the free dofs.
+        """
         x = u.reshape(-1, 2)
-        e, g, trip = self.model.gradient_and_tangent(x, self.pairs(x), self.rods)
-        return e, g.ravel(), self.model.tangent_matrix(trip, self.free)
+        pairs = self.pairs(x)
+        e, blocks = self.model.element_terms(x, pairs, self.rods, energy=energy)
+        g = self.model.gradient(blocks)
+        pattern = self._pattern_for(pairs, blocks)
+        return e, g, pattern.matrix(blocks, self.free, self.stiffness_scale)
 
     def gradient(self, u):
         x = u.reshape(-1, 2)
-        return self.model.gradient_and_tangent(x, self.pairs(x), self.rods,
-                                               tangent=False)[1].ravel()
+        blocks = self.model.element_terms(x, self.pairs(x), self.rods, tangent=False,
+                                          energy=False)[1]
+        return self.model.gradient(blocks)
+
+    def _pattern_for(self, pairs, blocks):
+        key = (id(pairs), id(self.rods))
+        if getattr(self, "_pattern_key", None) != key:
+            self._pattern = _Pattern([b[0] for b in blocks], 2 * self.model.n)
+            self._pattern_key = key
+        return self._pattern
 
     # -- history ------------------------------------------------------------------
     def save(self):
@@ -118,3 +136,33 @@ class PlateProblem:
     def restore(self, state):
         on_top, on_bottom, self.rods, self.top, self.bottom = state
         self.on_top, self.on_bottom = on_top.copy(), on_bottom.copy()
+
+
+class _Pattern:
+    """Sparsity pattern of the tangent for one list of interactions, built once."""
+
+    def __init__(self, dof_blocks, n_dof):
+        rows = [np.repeat(d, 4, axis=1).ravel() for d in dof_blocks]
+        cols = [np.tile(d, (1, 4)).ravel() for d in dof_blocks]
+        diag = np.arange(n_dof)
+        rows = np.concatenate(rows + [diag]).astype(np.int64)
+        cols = np.concatenate(cols + [diag]).astype(np.int64)
+        key = cols * n_dof + rows          # column-major: CSC order
+        uniq, self.inv = np.unique(key, return_inverse=True)
+        self.row = uniq % n_dof
+        self.col = uniq // n_dof
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.col, minlength=n_dof))])
+        self.n_entries = len(rows) - n_dof
+        self.diag_pos = self.inv[self.n_entries:]
+        self.n_dof = n_dof
+        self._free = None
+
+    def matrix(self, blocks, free, scale):
+        vals = np.concatenate([b[2].ravel() for b in blocks]) if blocks else np.zeros(0)
+        data = np.bincount(self.inv[:self.n_entries], weights=vals, minlength=len(self.row))
+        if self._free is None or not np.array_equal(self._free, free):
+            self._free = free.copy()
+            self._drop = ~(free[self.row] & free[self.col])
+        data[self._drop] = 0.0
+        data[self.diag_pos[~free]] = scale
+        return sp.csc_matrix((data, self.row, self.indptr), shape=(self.n_dof, self.n_dof))
