@@ -34,32 +34,38 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
 
     The stiffness jumps at ``s = d``, exactly where every pair of the reference
     lattice sits; Newton's method then cycles between the two slopes on round-off
-    sized displacements. The secant stiffness is therefore blended linearly over
-    ``|s − d| < band·d`` (1e-6 d by default): outside the band the law is exact,
-    inside it the force differs by at most ``(k − k_sep)·band·d/4`` and the tangent is
-    continuous at ``s = d``.
+    sized displacements. The secant stiffness is therefore blended linearly over a
+    band of width 2·band·d (band = 1e-6): ``|s − d| < band·d`` for bonded pairs,
+    ``−2 band·d < s − d < 0`` for the others (so a pair that does not touch feels
+    nothing). Outside the band the law is exact, the force is zero at ``s = d``,
+    inside the band it differs from the sharp law by at most ``k·band·d/2`` and the
+    tangent is continuous at ``s = d``.
     """
     gap = s - d
     k_out = np.where(bonded, k_sep, 0.0)
     w = band * d
-    dk = k_out - k
-    lo, hi = gap <= -w, gap >= w
-    gm = np.clip(gap, -w, w)
+    # the band: [−w, w] for bonded pairs (the reference lattice sits at its centre),
+    # [−2w, 0] for the others, so that a pair that does not touch feels no force
+    lo = np.where(bonded, -w, -2 * w)
+    hi = lo + 2 * w
+    slope = (k_out - k) / (2 * w)
+    below, above = gap <= lo, gap >= hi
+    gm = np.clip(gap, lo, hi)
     # secant stiffness blended in the band, force = S(g) g: exact outside the band,
     # zero at g = 0 (the reference lattice stays force-free), tangent continuous at 0
-    secant = k + dk * (gm + w) / (2 * w)
-    f = np.where(lo, k * gap, np.where(hi, k_out * gap, secant * gm))
-    stiff = np.where(lo, k, np.where(hi, k_out, secant + dk * gm / (2 * w)))
+    secant = k + slope * (gm - lo)
+    f = np.where(below, k * gap, np.where(above, k_out * gap, secant * gm))
+    stiff = np.where(below, k, np.where(above, k_out, secant + slope * gm))
     if not energy:
         return None, f, stiff
 
     def prim(g):  # antiderivative of the band force
-        return k * g * g / 2 + dk * (g ** 3 / 3 + w * g * g / 2) / (2 * w)
+        return k * g * g / 2 + slope * (g ** 3 / 3 - lo * g * g / 2)
     # energy exact (½ k_out g²) on the open side, continuous through the band; on the
     # contact side it differs from ½ k g² by a constant of order k (band d)²
-    e_band = k_out * w * w / 2 - (prim(w) - prim(gm))
-    e = np.where(hi, k_out * gap * gap / 2,
-                 np.where(lo, e_band + k * (gap * gap - w * w) / 2, e_band))
+    e_band = k_out * hi * hi / 2 - (prim(hi) - prim(gm))
+    e = np.where(above, k_out * gap * gap / 2,
+                 np.where(below, e_band + k * (gap * gap - lo * lo) / 2, e_band))
     return e, f, stiff
 
 

@@ -291,7 +291,8 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
     k_sep = scene.contact.separation_stiffness_ratio * k
 
     # reference-touching pairs (separation springs), found on the full tow
-    touch = cKDTree(full).query_pairs(d * (1 + 1e-6), output_type="ndarray")
+    # touching = round-off close; the random packer keeps a gap of 1e-6 d (not touching)
+    touch = cKDTree(full).query_pairs(d * (1 + 1e-9), output_type="ndarray")
     if len(touch):
         s0 = np.linalg.norm(full[touch[:, 1]] - full[touch[:, 0]], axis=1)
         bonded = _from_full_edges(touch, owner, sign, mult, s0, True)
