@@ -36,6 +36,26 @@ def _micro(args):
     return 0 if ds.attrs["status"] != "failed" else 1
 
 
+def _sweep(args):
+    from .sweep import Design, run
+    design = Design.from_toml(args.design) if args.design else Design.default()
+    n = len(design.points())
+    print(f"sweep: {design.kind} design, {n} points over {', '.join(design.names)}; "
+          f"output {args.output}", file=sys.stderr)
+    t0 = __import__("time").perf_counter()
+    cube = run(design, args.output, workers=args.workers, scheduler=args.scheduler,
+               force=args.force, progress=not args.quiet and None)
+    wall = __import__("time").perf_counter() - t0
+    print(f"sweep: {cube.attrs['points_done']} done, {cube.attrs['points_failed']} failed, "
+          f"{cube.attrs['points_not_run']} not run ({wall:.1f} s); cube {args.output}",
+          file=sys.stderr)
+    failed = cube.error_message.values.ravel()
+    for i, msg in enumerate(failed):
+        if msg:
+            print(f"sweep: point {i} failed: {msg.splitlines()[0]}", file=sys.stderr)
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="multiscale-tow",
@@ -55,15 +75,36 @@ def build_parser():
                    help="also write the paper's Figs. 4-6 as PNG files into DIR")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_micro)
+
+    p = sub.add_parser("sweep", help="run a design of experiments into a result cube",
+                       description="Run every point of a design (grid, Latin hypercube or "
+                                   "Sobol) with the micro solver and store the result cube "
+                                   "as netCDF. Interrupted sweeps resume with the same "
+                                   "command. With no DESIGN, the embedded default design.")
+    p.add_argument("design", nargs="?", default=None, metavar="DESIGN.toml",
+                   help="design file (TOML); default: the embedded default design")
+    p.add_argument("-o", "--output", default="cube.nc", metavar="CUBE.nc",
+                   help="result cube to write (default: cube.nc); finished points are "
+                        "kept in CUBE.nc.parts/")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: CPU count; 1 = in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a dask.distributed cluster at ADDRESS, or 'local' for a "
+                        "LocalCluster of --workers processes")
+    p.add_argument("--force", action="store_true",
+                   help="discard finished points made with a different design")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_sweep)
     return parser
 
 
 def main(argv=None):
     from .scene import SceneError
+    from .sweep import DesignError, SweepError
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except SceneError as exc:
+    except (SceneError, DesignError, SweepError) as exc:
         print(f"multiscale-tow: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,204 @@
+"""Designs of experiments over scenes: full-factorial grids and Latin-hypercube / Sobol'
+samples (``scipy.stats.qmc``).
+
+A factor is any dotted scene key (``"coating.thickness"``) or one of the shorthands
+
+* ``aspect_ratio``: a/b at constant cross-section area (a·b of the base scene), so
+  the filament count stays about the same;
+* ``coating_thickness`` [m], ``fiber_modulus`` [Pa], ``coating_modulus`` [Pa].
+
+>>> d = Design.from_toml_text('''
+... kind = "grid"
+... [base.loading]
+... increments = 4
+... [factors]
+... aspect_ratio = [4.0, 8.0]
+... coating_thickness = [5e-6, 10e-6]
+... ''')
+>>> d.shape, d.points()[1]
+((2, 2), {'aspect_ratio': 4.0, 'coating_thickness': 1e-05})
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..scene import Scene, SceneError
+
+__all__ = ["Design", "DesignError", "SHORTHANDS", "apply_factors"]
+
+#: shorthand -> (scene key or None for derived, units, long name)
+SHORTHANDS = {
+    "aspect_ratio": (None, "1", "tow aspect ratio a/b at constant cross-section area"),
+    "coating_thickness": ("coating.thickness", "m", "coating thickness"),
+    "fiber_modulus": ("fiber.modulus", "Pa", "fibre axial modulus"),
+    "coating_modulus": ("coating.modulus", "Pa", "coating modulus"),
+}
+KINDS = ("grid", "latin_hypercube", "sobol")
+
+
+class DesignError(ValueError):
+    """An invalid design file: the message names the key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Design:
+    kind: str
+    base: Scene
+    factors: tuple[tuple[str, Any], ...]     # (name, levels list | (min, max, log))
+    samples: int = 0
+    seed: int = 0
+    text: str = ""                           # the design as written (provenance)
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path) -> "Design":
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise DesignError(f"cannot read design file {str(path)!r}: {exc.strerror}") from None
+        return cls.from_toml_text(text, source=path.resolve().parent)
+
+    @classmethod
+    def from_toml_text(cls, text, source: Path | str | None = None) -> "Design":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise DesignError(f"design is not valid TOML: {exc}") from None
+        known = {"kind", "base", "factors", "samples", "seed"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise DesignError(f"unknown design key {unknown[0]!r}; allowed: {', '.join(sorted(known))}")
+        kind = data.get("kind", "grid")
+        if kind not in KINDS:
+            raise DesignError(f"kind = {kind!r} is not allowed; choose one of {', '.join(KINDS)}")
+        source = Path(source) if source else Path.cwd()
+        base = data.get("base", {})
+        if isinstance(base, str):
+            base_scene = Scene.from_toml(source / base)
+        elif isinstance(base, dict):
+            base_scene = Scene.from_dict(base, source=str(source))
+        else:
+            raise DesignError("base must be a scene file path or an inline [base] table")
+        factors = data.get("factors")
+        if not isinstance(factors, dict) or not factors:
+            raise DesignError("a design needs a [factors] table with at least one factor")
+        parsed = []
+        for name, spec in factors.items():
+            _check_factor_name(name, base_scene)
+            if kind == "grid":
+                if not isinstance(spec, list) or not spec:
+                    raise DesignError(f"factors.{name} must be a non-empty list of levels "
+                                      f"for a grid design, got {spec!r}")
+                parsed.append((name, tuple(spec)))
+            else:
+                if not (isinstance(spec, dict) and {"min", "max"} <= set(spec)
+                        and set(spec) <= {"min", "max", "log"}):
+                    raise DesignError(f"factors.{name} must be a range "
+                                      f"{{ min = ..., max = ..., log = false }}, got {spec!r}")
+                lo, hi, log = float(spec["min"]), float(spec["max"]), bool(spec.get("log", False))
+                if not lo < hi or (log and lo <= 0):
+                    raise DesignError(f"factors.{name}: need min < max (and min > 0 with "
+                                      f"log = true), got min = {lo}, max = {hi}")
+                parsed.append((name, (lo, hi, log)))
+        samples = data.get("samples", 0)
+        seed = data.get("seed", 0)
+        if kind != "grid":
+            if not isinstance(samples, int) or samples < 1:
+                raise DesignError(f"samples = {samples!r}: a {kind} design needs samples >= 1")
+            if not isinstance(seed, int):
+                raise DesignError(f"seed = {seed!r} must be an integer")
+        return cls(kind=kind, base=base_scene, factors=tuple(parsed), samples=int(samples),
+                   seed=int(seed), text=text)
+
+    @classmethod
+    def default(cls) -> "Design":
+        from importlib.resources import files
+        return cls.from_toml_text(files("multiscale_tow").joinpath(
+            "data/default_design.toml").read_text())
+
+    # -- points -------------------------------------------------------------------
+    @property
+    def names(self):
+        return [n for n, _ in self.factors]
+
+    @property
+    def shape(self):
+        if self.kind == "grid":
+            return tuple(len(levels) for _, levels in self.factors)
+        return (self.samples,)
+
+    @property
+    def fingerprint(self) -> str:
+        """Hash of what determines the results (factors, sampling, base scene)."""
+        key = repr((self.kind, self.factors, self.samples, self.seed, self.base.to_toml()))
+        return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+    def unit_samples(self) -> np.ndarray:
+        from scipy.stats import qmc
+        dim = len(self.factors)
+        if self.kind == "latin_hypercube":
+            return qmc.LatinHypercube(d=dim, seed=self.seed).random(self.samples)
+        sampler = qmc.Sobol(d=dim, scramble=True, seed=self.seed)
+        return sampler.random(self.samples)
+
+    def points(self) -> list[dict[str, Any]]:
+        """Factor values of every design point, in C order of the cube."""
+        if self.kind == "grid":
+            return [dict(zip(self.names, combo)) for combo in
+                    itertools.product(*(levels for _, levels in self.factors))]
+        u = self.unit_samples()
+        out = []
+        for row in u:
+            point = {}
+            for (name, (lo, hi, log)), v in zip(self.factors, row):
+                point[name] = (math.exp(math.log(lo) + v * (math.log(hi) - math.log(lo)))
+                               if log else lo + v * (hi - lo))
+            out.append(point)
+        return out
+
+    def scene(self, point) -> Scene:
+        """The scene of one design point (raises SceneError if it is impossible)."""
+        return apply_factors(self.base, point)
+
+
+def _check_factor_name(name, base):
+    if name in SHORTHANDS:
+        return
+    section, _, key = name.partition(".")
+    if section not in base.to_dict() or key not in base.to_dict()[section]:
+        raise DesignError(f"factor {name!r} is neither a shorthand "
+                          f"({', '.join(SHORTHANDS)}) nor a scene key like 'coating.thickness'")
+    if section == "loading" and key in ("final_strain", "increments"):
+        raise DesignError(f"factor {name!r} would change the strain grid of the cube; "
+                          "set it in the base scene instead")
+
+
+def apply_factors(base: Scene, point: dict[str, Any]) -> Scene:
+    changes = {}
+    for name, value in point.items():
+        if name == "aspect_ratio":
+            a, b = base.tow.semi_axes
+            if not value > 0:
+                raise SceneError(f"aspect_ratio = {value!r} must be > 0")
+            area = a * b
+            changes["tow.semi_axes"] = [math.sqrt(area * value), math.sqrt(area / value)]
+        elif name in SHORTHANDS:
+            changes[SHORTHANDS[name][0]] = value
+        else:
+            changes[name] = value
+    return base.replace(changes)
+
+
+def factor_attrs(name):
+    if name in SHORTHANDS:
+        return {"units": SHORTHANDS[name][1], "long_name": SHORTHANDS[name][2]}
+    return {"long_name": f"scene key {name}"}

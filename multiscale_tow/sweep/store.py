@@ -1,0 +1,131 @@
+"""Sweep storage: one netCDF file per finished point, a manifest, and the result cube."""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import socket
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..micro.result import VARIABLES, write_netcdf
+from .design import factor_attrs
+
+__all__ = ["part_path", "write_part", "read_manifest", "write_manifest", "assemble"]
+
+MANIFEST = "design.json"
+STATUS_MEANINGS = "not_run done failed"
+
+
+def part_path(parts: Path, index: int) -> Path:
+    return Path(parts) / f"point_{index:06d}.nc"
+
+
+def read_manifest(parts: Path):
+    path = Path(parts) / MANIFEST
+    if not path.exists():
+        return None
+    return json.loads(path.read_text())["fingerprint"]
+
+
+def write_manifest(parts: Path, design):
+    path = Path(parts) / MANIFEST
+    if path.exists():
+        return
+    fd, tmp = tempfile.mkstemp(dir=parts, suffix=".part")
+    with os.fdopen(fd, "w") as fh:
+        json.dump({"fingerprint": design.fingerprint, "design": design.text}, fh)
+    os.replace(tmp, path)
+
+
+def write_part(parts, index, point, ds, message, wall_time, host=""):
+    """Store one point's outcome atomically (a failed point is stored too)."""
+    if ds is None:
+        ds = xr.Dataset()
+    else:
+        ds = ds.drop_vars([v for v in ("x", "y", "x_reference", "y_reference") if v in ds])
+        ds = ds.drop_dims([d for d in ("filament",) if d in ds.dims])
+    ds = ds.assign_attrs(sweep_index=int(index), sweep_point=json.dumps(point),
+                         sweep_status=2 if message else 1, sweep_message=message or "",
+                         sweep_wall_time=float(wall_time), sweep_host=host)
+    write_netcdf(ds, part_path(parts, index))
+
+
+def assemble(design, points, parts) -> xr.Dataset:
+    """The result cube from the stored points (points not stored are ``not_run``)."""
+    from .. import __version__
+    base = design.base
+    strain = np.linspace(0.0, base.loading.final_strain, base.loading.increments + 1)
+    shape = design.shape
+    n = len(points)
+    arrays = {}
+    for name, (units, long_name, dtype) in VARIABLES.items():
+        fill = np.nan if dtype is float else -1
+        arrays[name] = np.full((n, strain.size), fill, dtype=dtype)
+    status = np.zeros(n, dtype=np.int8)
+    message = np.full(n, "", dtype=object)
+    wall = np.full(n, np.nan)
+    rupture = np.full(n, np.nan)
+    unstable = np.full(n, np.nan)
+    for i in range(n):
+        path = part_path(parts, i)
+        if not path.exists():
+            continue
+        with xr.open_dataset(path) as ds:
+            status[i] = ds.attrs["sweep_status"]
+            message[i] = ds.attrs["sweep_message"]
+            wall[i] = ds.attrs["sweep_wall_time"]
+            if "force" in ds:
+                if ds.strain.size != strain.size or not np.allclose(ds.strain.values, strain):
+                    raise ValueError(f"point {i} has another strain grid than the design")
+                for name in VARIABLES:
+                    arrays[name][i] = ds[name].values
+                rupture[i] = ds.attrs.get("coating_rupture_strain", np.nan)
+                unstable[i] = ds.attrs.get("first_unstable_strain", np.nan)
+    if design.kind == "grid":
+        dims = tuple(design.names)
+        coords = {name: (name, np.asarray(levels, dtype=float), factor_attrs(name))
+                  for name, levels in design.factors}
+    else:
+        dims = ("sample",)
+        coords = {"sample": ("sample", np.arange(n), {"long_name": "design sample"})}
+        for name in design.names:
+            coords[name] = ("sample", np.array([p[name] for p in points], float),
+                            factor_attrs(name))
+    coords["strain"] = ("strain", strain, {"units": "1", "long_name":
+                        "transverse strain: thickness reduction / initial thickness"})
+    data = {}
+    for name, (units, long_name, dtype) in VARIABLES.items():
+        data[name] = (dims + ("strain",), arrays[name].reshape(shape + (strain.size,)),
+                      {"units": units, "long_name": long_name})
+    data["status"] = (dims, status.reshape(shape), {
+        "long_name": "design point status", "units": "1",
+        "flag_values": np.array([0, 1, 2], dtype=np.int8), "flag_meanings": STATUS_MEANINGS})
+    data["error_message"] = (dims, message.reshape(shape).astype(str),
+                             {"long_name": "why the point failed (empty when done)"})
+    data["wall_time"] = (dims, wall.reshape(shape), {"units": "s",
+                                                     "long_name": "wall time of the point"})
+    data["coating_rupture_strain"] = (dims, rupture.reshape(shape), {
+        "units": "1", "long_name": "strain of first coating rupture (NaN: none)"})
+    data["first_unstable_strain"] = (dims, unstable.reshape(shape), {
+        "units": "1", "long_name": "first strain with an indefinite tangent (NaN: none)"})
+    attrs = {
+        "title": "multiscale_tow sweep: result cube of micro solves",
+        "Conventions": "CF-1.8",
+        "source": f"multiscale_tow {__version__}",
+        "history": f"{_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')} "
+                   f"multiscale_tow.sweep on {socket.gethostname()}",
+        "host": socket.gethostname(),
+        "design": design.text,
+        "design_kind": design.kind,
+        "design_fingerprint": design.fingerprint,
+        "base_scene": base.to_toml(),
+        "seed": int(design.seed),
+        "points_done": int((status == 1).sum()),
+        "points_failed": int((status == 2).sum()),
+        "points_not_run": int((status == 0).sum()),
+    }
+    return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -1,0 +1,159 @@
+"""Sweeps: same numbers as separate runs, reproducible designs, resumable, distributable."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from multiscale_tow import solve
+from multiscale_tow.sweep import Design, DesignError, SweepError, run
+
+SMALL = '''
+kind = "grid"
+[base.tow]
+semi_axes = [0.08e-3, 0.04e-3]
+[base.loading]
+increments = 4
+final_strain = 0.03
+[factors]
+aspect_ratio = [1.5, 2.0]
+coating_modulus = [1e9, 3e9]
+'''
+
+
+def test_grid_gives_the_same_numbers_as_separate_micro_runs(tmp_path):
+    design = Design.from_toml_text(SMALL)
+    cube = run(design, tmp_path / "cube.nc", workers=2, progress=False)
+    assert cube.force.dims == ("aspect_ratio", "coating_modulus", "strain")
+    assert (cube.status.values == 1).all()
+    for point in design.points():
+        single = solve(design.scene(point))
+        np.testing.assert_array_equal(cube.force.sel(point).values, single.force.values)
+        np.testing.assert_array_equal(cube.max_coating_stress.sel(point).values,
+                                      single.max_coating_stress.values)
+    a, b = design.scene({"aspect_ratio": 2.0, "coating_modulus": 1e9}).tow.semi_axes
+    assert a / b == pytest.approx(2.0) and a * b == pytest.approx(0.08e-3 * 0.04e-3)
+
+
+def test_netcdf_round_trip_has_units_everywhere(tmp_path):
+    design = Design.from_toml_text(SMALL)
+    run(design, tmp_path / "cube.nc", workers=1, progress=False)
+    cube = xr.open_dataset(tmp_path / "cube.nc")
+    for name, var in cube.data_vars.items():
+        if name != "error_message":
+            assert "units" in var.attrs, name
+        assert "long_name" in var.attrs, name
+    assert list(cube.status.attrs["flag_values"]) == [0, 1, 2]
+    assert cube.status.attrs["flag_meanings"] == "not_run done failed"
+    for key in ("Conventions", "source", "design", "history", "host"):
+        assert key in cube.attrs
+    assert cube.force.sel(aspect_ratio=2.0).dims == ("coating_modulus", "strain")
+
+
+@pytest.mark.parametrize("kind", ["latin_hypercube", "sobol"])
+def test_qmc_designs_are_reproducible_and_cover_their_bounds(kind):
+    text = f'''
+kind = "{kind}"
+samples = 64
+seed = 7
+[factors]
+aspect_ratio = {{ min = 2.0, max = 16.0 }}
+fiber_modulus = {{ min = 230e9, max = 600e9, log = true }}
+'''
+    a = Design.from_toml_text(text).points()
+    b = Design.from_toml_text(text).points()
+    assert a == b
+    other = Design.from_toml_text(text.replace("seed = 7", "seed = 8")).points()
+    assert a != other
+    ar = np.array([p["aspect_ratio"] for p in a])
+    ef = np.array([p["fiber_modulus"] for p in a])
+    assert ar.min() >= 2.0 and ar.max() <= 16.0
+    assert ef.min() >= 230e9 and ef.max() <= 600e9
+    # space filling: each eighth of each (log-)range holds a sample
+    for v, lo, hi, log in ((ar, 2, 16, False), (ef, 230e9, 600e9, True)):
+        u = (np.log(v / lo) / np.log(hi / lo)) if log else (v - lo) / (hi - lo)
+        assert len(np.unique(np.floor(u * 8))) == 8
+
+
+def test_impossible_point_is_marked_failed_and_the_rest_filled(tmp_path):
+    text = SMALL.replace("aspect_ratio = [1.5, 2.0]", "aspect_ratio = [0.5, 2.0]")
+    cube = run(Design.from_toml_text(text), tmp_path / "c.nc", workers=2, progress=False)
+    bad = cube.sel(aspect_ratio=0.5)
+    assert (bad.status.values == 2).all()
+    assert all("semi_axes" in m for m in bad.error_message.values)
+    assert np.isnan(bad.force.values).all()
+    good = cube.sel(aspect_ratio=2.0)
+    assert (good.status.values == 1).all() and np.isfinite(good.force.values).all()
+
+
+def test_killed_sweep_resumes_without_recomputing(tmp_path):
+    design = tmp_path / "d.toml"
+    design.write_text(SMALL.replace("coating_modulus = [1e9, 3e9]",
+                                    "coating_modulus = [1e9, 2e9, 3e9, 4e9]")
+                      .replace("increments = 4", "increments = 12"))
+    out = tmp_path / "cube.nc"
+    log = tmp_path / "calls.log"
+    env = dict(os.environ, MULTISCALE_TOW_SWEEP_LOG=str(log))
+    cmd = [sys.executable, "-m", "multiscale_tow.cli", "sweep", str(design), "-o", str(out),
+           "--workers", "1", "-q"]
+    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE)
+    parts = tmp_path / "cube.nc.parts"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(parts.glob("point_*.nc"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = sorted(int(p.stem.split("_")[1]) for p in parts.glob("point_*.nc"))
+    assert 2 <= len(done_before) < 8 and not out.exists()
+    log.write_text("")
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    recomputed = [int(x) for x in log.read_text().split()]
+    assert not set(recomputed) & set(done_before)
+    assert sorted(recomputed + done_before) == list(range(8))
+    resumed = xr.open_dataset(out)
+    straight = run(Design.from_toml(design), tmp_path / "straight.nc", workers=1,
+                   progress=False)
+    np.testing.assert_array_equal(resumed.force.values, straight.force.values)
+    # a finished sweep does nothing and says so
+    log.write_text("")
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert again.returncode == 0 and "nothing to do" in again.stderr
+    assert log.read_text() == ""
+
+
+def test_changed_design_is_refused_unless_forced(tmp_path):
+    out = tmp_path / "c.nc"
+    run(Design.from_toml_text(SMALL), out, workers=1, progress=False)
+    changed = Design.from_toml_text(SMALL.replace("3e9", "5e9"))
+    with pytest.raises(SweepError, match="--force"):
+        run(changed, out, workers=1, progress=False)
+    cube = run(changed, out, workers=1, progress=False, force=True)
+    assert list(cube.coating_modulus.values) == [1e9, 5e9]
+
+
+def test_dask_local_cluster_gives_the_same_cube_as_the_process_pool(tmp_path):
+    pytest.importorskip("dask.distributed")
+    design = Design.from_toml_text(SMALL)
+    pool = run(design, tmp_path / "pool.nc", workers=2, progress=False)
+    dask = run(design, tmp_path / "dask.nc", workers=2, scheduler="local", progress=False)
+    for name in ("force", "max_coating_stress", "width", "converged"):
+        np.testing.assert_array_equal(pool[name].values, dask[name].values)
+
+
+@pytest.mark.parametrize("text, words", [
+    ('kind = "cube"\n[factors]\na = [1]', ["kind"]),
+    ('[factors]\ncolour = [1, 2]', ["colour", "shorthand"]),
+    ('kind = "sobol"\nsamples = 4\n[factors]\naspect_ratio = [1, 2]', ["range"]),
+    ('[factors]\n"loading.increments" = [4, 8]', ["strain grid"]),
+    ('kind = "grid"', ["[factors]"]),
+])
+def test_bad_designs_raise_clear_errors(text, words):
+    with pytest.raises(DesignError) as err:
+        Design.from_toml_text(text)
+    for w in words:
+        assert w in str(err.value)
