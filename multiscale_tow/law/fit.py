@@ -1,0 +1,506 @@
+"""Fit a transverse-compression law to a result cube, with cross-validated errors.
+
+What is fitted (``target``):
+
+* ``"pressure"`` (default): the plate force per metre over the initial tow width,
+  p = F / W₀ [Pa], the quantity a forming code's tow-compression curve needs;
+* ``"stress"``: the homogenised (Love–Weber) stress −σ_yy of the micro output [Pa].
+
+Parameters depend on the design factors through a log-linear regression,
+``log θ_k = c_k0 + Σ_j c_kj g_j(f_j)``, with ``g_j = log f_j`` for positive factors
+(a power law in each factor) and the standardised value otherwise; factors with a
+single level are left out. All coefficients are fitted at once with
+``scipy.optimize.least_squares`` on log-pressure residuals (≈ relative errors) over
+every design point and strain > 0. Uncertainties are the Gauss–Newton covariance
+``s² (JᵀJ)⁻¹``.
+
+Errors are honest: about 20 % of the points are held out (reproducibly) for the
+continuum check and never used; the remaining points are scored by k-fold
+cross-validation over design points (leave-one-point-out up to 10 points): each
+fold is fitted without its points and predicts them. A point's error curve is
+``|p_law − p_micro| / max p_micro`` over its strains; ``rms_relative_error`` and
+``max_relative_error`` are the RMS and the maximum over all held-out points and
+strains.
+
+Points that failed, or with any non-converged increment, are excluded and counted.
+Points whose tangent was indefinite at some increment are counted (``unstable``)
+and excluded with ``exclude_unstable=True``.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+from scipy.optimize import least_squares
+
+from .models import MODELS
+
+__all__ = ["Law", "LawError", "fit", "fit_all", "prepare"]
+
+SPLINE = "spline"
+ALL_MODELS = tuple(MODELS) + (SPLINE,)
+
+
+class LawError(ValueError):
+    """A cube that cannot be fitted, or a bad model name."""
+
+
+class ValidityWarning(UserWarning):
+    """A law evaluated outside the range it was fitted on."""
+
+
+# -- data ---------------------------------------------------------------------------
+@dataclass
+class Data:
+    names: list[str]              # factor names
+    factors: np.ndarray           # (P, F) factor values per point
+    strain: np.ndarray            # (S,)
+    p: np.ndarray                 # (P, S) pressure [Pa]
+    vf0: np.ndarray               # (P,)
+    width_ratio: np.ndarray       # (P, S) W / W0
+    counts: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+
+
+def prepare(cube, target="pressure", exclude_unstable=False) -> Data:
+    """Flatten a cube into fit data: usable points only, with counts of the rest."""
+    if "force" not in cube:
+        raise LawError("the cube has no 'force' variable: is it a multiscale_tow sweep cube?")
+    if target not in ("pressure", "stress"):
+        raise LawError(f"target = {target!r}; choose 'pressure' or 'stress'")
+    dims = [d for d in cube.force.dims if d != "strain"]
+    stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
+    if "sample" in dims:
+        names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
+    else:
+        names = dims
+    n_points = stacked.sizes["point"]
+    status = stacked.status.values if "status" in stacked else np.ones(n_points)
+    conv = stacked.converged.transpose("point", "strain").values.astype(int)
+    force = stacked.force.transpose("point", "strain").values
+    ok = (status == 1) & (conv == 1).all(axis=1) & np.isfinite(force).all(axis=1)
+    counts = {"points": int(n_points), "failed": int((status == 2).sum()),
+              "not_run": int((status == 0).sum()),
+              "not_converged": int(((status == 1) & ~(conv == 1).all(axis=1)).sum())}
+    if "first_unstable_strain" in stacked:
+        unstable = np.isfinite(stacked.first_unstable_strain.values) & ok
+        counts["unstable"] = int(unstable.sum())
+        if exclude_unstable:
+            ok &= ~unstable
+    counts["used"] = int(ok.sum())
+    if not ok.any():
+        raise LawError(f"no usable design point in the cube ({counts}): all failed, did "
+                       "not converge (or were unstable, with exclude_unstable=True)")
+    factors = np.stack([stacked[n].values for n in names], axis=1) if names else np.zeros((n_points, 0))
+    width = stacked.width.transpose("point", "strain").values
+    if target == "pressure":
+        p = force / width[:, :1]
+    else:
+        p = -stacked.stress_yy.transpose("point", "strain").values
+    vf0 = stacked.volume_fraction.transpose("point", "strain").values[:, 0]
+    prov = {k: cube.attrs.get(k, "") for k in ("source", "history", "design_fingerprint",
+                                               "design")}
+    return Data(names=list(names), factors=factors[ok].astype(float),
+                strain=cube.strain.values.astype(float), p=p[ok], vf0=vf0[ok],
+                width_ratio=width[ok] / width[ok][:, :1], counts=counts, provenance=prov)
+
+
+# -- regression of parameters on factors ---------------------------------------------
+@dataclass(frozen=True)
+class Regressors:
+    names: tuple[str, ...]
+    kinds: tuple[str, ...]      # "log" | "std"
+    centre: tuple[float, ...]
+    scale: tuple[float, ...]
+
+    @classmethod
+    def from_factors(cls, names, values):
+        keep, kinds, centre, scale = [], [], [], []
+        for j, n in enumerate(names):
+            v = values[:, j]
+            if np.ptp(v) == 0:
+                continue
+            if (v > 0).all():
+                g = np.log(v)
+                kinds.append("log")
+            else:
+                g = v
+                kinds.append("std")
+            keep.append(n)
+            centre.append(float(g.mean()))
+            scale.append(float(g.std()) or 1.0)
+        return cls(tuple(keep), tuple(kinds), tuple(centre), tuple(scale))
+
+    def matrix(self, factors: dict[str, np.ndarray], n: int) -> np.ndarray:
+        cols = [np.ones(n)]
+        for name, kind, c, s in zip(self.names, self.kinds, self.centre, self.scale):
+            v = np.broadcast_to(np.asarray(factors[name], float), (n,))
+            g = np.log(v) if kind == "log" else v
+            cols.append((g - c) / s)
+        return np.stack(cols, axis=1)
+
+    def to_json(self):
+        return {"names": list(self.names), "kinds": list(self.kinds),
+                "centre": list(self.centre), "scale": list(self.scale)}
+
+    @classmethod
+    def from_json(cls, d):
+        return cls(tuple(d["names"]), tuple(d["kinds"]), tuple(d["centre"]), tuple(d["scale"]))
+
+
+# -- the law --------------------------------------------------------------------------
+@dataclass
+class Law:
+    """A fitted law: ``stress(strain, **factors)`` [Pa] and ``tangent`` [Pa].
+
+    >>> import numpy as np
+    >>> law = Law(model="power", target="pressure", regressors=Regressors((), (), (), ()),
+    ...           coefficients=np.log([[2e6, 1.5]]).T, covariance=np.zeros((2, 2)),
+    ...           validity={"strain": {"min": 0.0, "max": 0.05}})
+    >>> round(float(law.stress(0.04)), 3)
+    16000.0
+    """
+    model: str
+    target: str
+    regressors: Regressors
+    coefficients: np.ndarray          # (n_params, 1 + n_regressors), log parameters
+    covariance: np.ndarray            # of the flattened coefficients
+    validity: dict
+    knots: np.ndarray | None = None   # spline baseline: strain knots
+    cross_validation: dict = field(default_factory=dict)
+    held_out: list = field(default_factory=list)
+    provenance: dict = field(default_factory=dict)
+    lateral: dict = field(default_factory=dict)
+    excluded: dict = field(default_factory=dict)
+    vf0: dict = field(default_factory=dict)   # regression of the initial Vf (toll)
+    monotone: bool = True
+
+    # evaluation ---------------------------------------------------------------------
+    def _check(self, strain, factors, strict):
+        msgs = []
+        lo, hi = self.validity["strain"]["min"], self.validity["strain"]["max"]
+        if np.any(strain < lo - 1e-12) or np.any(strain > hi + 1e-12):
+            msgs.append(f"strain outside [{lo}, {hi}]")
+        for name in self.regressors.names:
+            if name not in factors:
+                raise LawError(f"the law depends on {name!r}: give it as a keyword")
+            v = np.asarray(factors[name], float)
+            rng = self.validity[name]
+            if np.any(v < rng["min"] * (1 - 1e-9)) or np.any(v > rng["max"] * (1 + 1e-9)):
+                msgs.append(f"{name} outside [{rng['min']}, {rng['max']}]")
+        if msgs:
+            text = "law evaluated outside its validity range: " + "; ".join(msgs)
+            if strict:
+                raise LawError(text)
+            warnings.warn(text, ValidityWarning, stacklevel=3)
+
+    def _theta(self, n, factors):
+        X = self.regressors.matrix(factors, n)
+        return np.exp(X @ self.coefficients.T)
+
+    def _vf0(self, n, factors):
+        if not self.vf0:
+            return np.full(n, np.nan)
+        X = self.regressors.matrix(factors, n)
+        return np.exp(X @ np.asarray(self.vf0["coefficients"]))
+
+    def stress(self, strain, strict=False, **factors):
+        """Transverse pressure [Pa] (compression positive) at ``strain`` [1]."""
+        strain, shape = _flat(strain)
+        self._check(strain, factors, strict)
+        n = strain.size
+        if self.model == SPLINE:
+            return _spline_eval(self, strain, factors, derivative=False).reshape(shape)
+        th = self._theta(n, factors)
+        return MODELS[self.model].stress(strain, th, self._vf0(n, factors)).reshape(shape)
+
+    def tangent(self, strain, strict=False, **factors):
+        """dp/dε [Pa] at ``strain``."""
+        strain, shape = _flat(strain)
+        self._check(strain, factors, strict)
+        n = strain.size
+        if self.model == SPLINE:
+            return _spline_eval(self, strain, factors, derivative=True).reshape(shape)
+        th = self._theta(n, factors)
+        return MODELS[self.model].tangent(strain, th, self._vf0(n, factors)).reshape(shape)
+
+    def width_ratio(self, strain):
+        """W/W₀ predicted by the lateral law (linear in strain)."""
+        return 1.0 + self.lateral.get("width_strain_per_strain", 0.0) * np.asarray(strain)
+
+    def parameter_table(self):
+        names = (["knot %g" % k for k in self.knots] if self.model == SPLINE
+                 else list(MODELS[self.model].params))
+        se = np.sqrt(np.clip(np.diag(self.covariance), 0, None)).reshape(self.coefficients.shape)
+        cols = ["intercept"] + [f"{k}({n})" for n, k in zip(self.regressors.names,
+                                                            self.regressors.kinds)]
+        return names, cols, self.coefficients, se
+
+    # JSON -------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        names, cols, coef, se = self.parameter_table()
+        return {
+            "model": self.model,
+            "target": self.target,
+            "formula": (MODELS[self.model].formula if self.model in MODELS else
+                        "log p at strain knots, log-linear in the factors, PCHIP in strain"),
+            "units": {"stress": "Pa", "strain": "1"},
+            "parameters": {"names": names, "regressor_columns": cols,
+                           "log_coefficients": coef.tolist(), "standard_errors": se.tolist(),
+                           "regressors": self.regressors.to_json(),
+                           "knots": None if self.knots is None else self.knots.tolist()},
+            "covariance": self.covariance.tolist(),
+            "validity": self.validity,
+            "cross_validation": self.cross_validation,
+            "held_out": self.held_out,
+            "provenance": self.provenance,
+            "lateral": self.lateral,
+            "excluded": self.excluded,
+            "vf0": self.vf0,
+            "monotone": self.monotone,
+        }
+
+    def to_json(self, path=None):
+        text = json.dumps(self.to_dict(), indent=2)
+        if path is not None:
+            from pathlib import Path
+            Path(path).write_text(text)
+        return text
+
+    @classmethod
+    def from_dict(cls, d):
+        missing = {"model", "parameters", "covariance", "validity", "cross_validation",
+                   "held_out", "provenance"} - set(d)
+        if missing:
+            raise LawError(f"not a law file: missing keys {sorted(missing)}")
+        p = d["parameters"]
+        return cls(model=d["model"], target=d.get("target", "pressure"),
+                   regressors=Regressors.from_json(p["regressors"]),
+                   coefficients=np.array(p["log_coefficients"], float),
+                   covariance=np.array(d["covariance"], float), validity=d["validity"],
+                   knots=None if p.get("knots") is None else np.array(p["knots"], float),
+                   cross_validation=d["cross_validation"], held_out=d["held_out"],
+                   provenance=d["provenance"], lateral=d.get("lateral", {}),
+                   excluded=d.get("excluded", {}), vf0=d.get("vf0", {}),
+                   monotone=d.get("monotone", True))
+
+    @classmethod
+    def from_json(cls, text_or_path):
+        from pathlib import Path
+        text = str(text_or_path)
+        if not text.lstrip().startswith("{"):
+            text = Path(text_or_path).read_text()
+        return cls.from_dict(json.loads(text))
+
+
+def _flat(strain):
+    a = np.asarray(strain, dtype=float)
+    return a.ravel(), a.shape
+
+
+def _spline_eval(law, strain, factors, derivative):
+    knots = law.knots
+    X = law.regressors.matrix(factors, 1) if not law.regressors.names else None
+    out = np.empty(strain.size)
+    fac = {k: np.broadcast_to(np.asarray(v, float), strain.shape) for k, v in factors.items()}
+    for i in range(strain.size):
+        row = law.regressors.matrix({k: v[i] for k, v in fac.items()}, 1) if X is None else X
+        logp = (row @ law.coefficients.T)[0]
+        curve = PchipInterpolator(np.concatenate([[0.0], knots]),
+                                  np.concatenate([[0.0], np.exp(logp)]), extrapolate=True)
+        out[i] = curve(strain[i], nu=1 if derivative else 0)
+    return out
+
+
+# -- fitting --------------------------------------------------------------------------
+def _fit_parametric(model, data, idx, reg):
+    m = MODELS[model]
+    X = reg.matrix({n: data.factors[idx, j] for j, n in enumerate(data.names)}, len(idx))
+    mask = data.strain > 0
+    eps = data.strain[mask]
+    p = data.p[idx][:, mask]
+    good = p > 0
+    npar = len(m.params)
+    eps_all = np.broadcast_to(eps, p.shape)[good]
+    rows = np.broadcast_to(np.arange(len(idx))[:, None], p.shape)[good]
+    logp = np.log(p[good])
+    vf0 = data.vf0[idx][rows]
+
+    def resid(c):
+        coef = c.reshape(npar, -1)
+        th = np.exp(X @ coef.T)[rows]
+        with np.errstate(all="ignore"):
+            pm = m.stress(eps_all, th, vf0)
+        return np.where(pm > 0, np.log(np.maximum(pm, 1e-300)) - logp, 50.0)
+
+    best = None
+    for start in _starts(model, data, idx):
+        c0 = np.zeros((npar, X.shape[1]))
+        c0[:, 0] = np.log(start)
+        # bounded log-coefficients keep degenerate fits (e.g. an exponential on a
+        # concave curve, B -> 0 with A -> inf) finite
+        c0 = np.clip(c0, -45, 45)
+        sol = least_squares(resid, c0.ravel(), method="trf", x_scale="jac", max_nfev=300,
+                            bounds=(-50, 50))
+        if best is None or sol.cost < best.cost:
+            best = sol
+    J = best.jac
+    dof = max(len(best.fun) - len(best.x), 1)
+    s2 = 2 * best.cost / dof
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    return best.x.reshape(npar, -1), cov
+
+
+def _starts(model, data, idx):
+    pmax = float(np.nanmax(data.p[idx]))
+    emax = float(data.strain.max())
+    if model == "power":
+        return [(pmax / emax, 1.0), (pmax / emax ** 0.5, 0.5)]
+    if model == "exponential":
+        return [(pmax / 1.718, 1.0 / emax), (pmax / 147.4, 5.0 / emax)]
+    vf0 = float(np.nanmean(data.vf0[idx]))
+    return [(pmax / (vf0 ** 5 * ((1 - emax) ** -5 - 1)), 5.0),
+            (pmax / (vf0 * ((1 - emax) ** -1 - 1)), 1.0)]
+
+
+def _fit_spline(data, idx, reg):
+    X = reg.matrix({n: data.factors[idx, j] for j, n in enumerate(data.names)}, len(idx))
+    mask = data.strain > 0
+    p = np.maximum(data.p[idx][:, mask], 1e-300)
+    coef, *_ = np.linalg.lstsq(X, np.log(p), rcond=None)   # (R, K)
+    res = np.log(p) - X @ coef
+    dof = max(res.shape[0] - X.shape[1], 1)
+    s2 = (res ** 2).sum(0) / dof
+    inv = np.linalg.pinv(X.T @ X)
+    cov = np.zeros((coef.size, coef.size))
+    r = X.shape[1]
+    for k in range(coef.shape[1]):
+        cov[k * r:(k + 1) * r, k * r:(k + 1) * r] = s2[k] * inv
+    return coef.T, cov
+
+
+def _make_law(model, data, idx, reg):
+    if model == SPLINE:
+        coef, cov = _fit_spline(data, idx, reg)
+        knots = data.strain[data.strain > 0]
+    else:
+        coef, cov = _fit_parametric(model, data, idx, reg)
+        knots = None
+    X = reg.matrix({n: data.factors[idx, j] for j, n in enumerate(data.names)}, len(idx))
+    vf_coef, *_ = np.linalg.lstsq(X, np.log(data.vf0[idx]), rcond=None)
+    validity = {"strain": {"min": 0.0, "max": float(data.strain.max())}}
+    for j, n in enumerate(data.names):
+        validity[n] = {"min": float(data.factors[idx, j].min()),
+                       "max": float(data.factors[idx, j].max())}
+    return Law(model=model, target="", regressors=reg, coefficients=coef, covariance=cov,
+               validity=validity, knots=knots, vf0={"coefficients": vf_coef.tolist()})
+
+
+def _predict(law, data, idx):
+    fac = {n: data.factors[idx, j] for j, n in enumerate(data.names)}
+    out = np.empty((len(idx), data.strain.size))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ValidityWarning)
+        for r, i in enumerate(idx):
+            out[r] = law.stress(data.strain, **{k: v[r] for k, v in fac.items()})
+    return out
+
+
+def _curve_errors(pred, truth):
+    scale = np.nanmax(np.abs(truth), axis=1, keepdims=True)
+    return np.abs(pred - truth) / scale
+
+
+def _split(n, seed=0, fraction=0.2):
+    """Reproducible hold-out: about ``fraction`` of the points (none below 5 points)."""
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n)
+    k = int(round(fraction * n)) if n >= 5 else 0
+    return np.sort(order[k:]), np.sort(order[:k])
+
+
+def _folds(idx, seed=0, k=10):
+    """Leave-one-point-out up to k points, else k folds of shuffled points."""
+    if len(idx) <= k:
+        return [np.array([i]) for i in idx]
+    rng = np.random.default_rng(seed + 1)
+    return np.array_split(rng.permutation(idx), k)
+
+
+def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
+            hold_out=0.2, seed=0):
+    """Fit every model; returns (laws by name, CV scores by name, data, train, held)."""
+    for m in models:
+        if m not in ALL_MODELS:
+            raise LawError(f"unknown model {m!r}; choose one of {', '.join(ALL_MODELS)}")
+    data = prepare(cube, target, exclude_unstable)
+    train, held = _split(len(data.p), seed, hold_out)
+    reg = Regressors.from_factors(data.names, data.factors[train])
+    scores, laws = {}, {}
+    for m in models:
+        errs = []
+        folds = _folds(train, seed) if len(train) > 1 else []
+        for fold in folds:
+            rest = np.setdiff1d(train, fold)
+            if len(rest) == 0:
+                continue
+            law = _make_law(m, data, rest, Regressors.from_factors(data.names, data.factors[rest]))
+            errs.append(_curve_errors(_predict(law, data, fold), data.p[fold][:, :]))
+        e = np.concatenate(errs) if errs else np.full((1, data.strain.size), np.nan)
+        e = e[:, data.strain > 0]
+        with np.errstate(all="ignore"):
+            rms, mx = float(np.sqrt(np.nanmean(e ** 2))), float(np.nanmax(e))
+        scores[m] = {"rms_relative_error": rms if np.isfinite(rms) else None,
+                     "max_relative_error": mx if np.isfinite(mx) else None,
+                     "folds": len(folds)}
+        laws[m] = _make_law(m, data, train, reg)
+    return laws, scores, data, train, held
+
+
+def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.2, seed=0):
+    """The best law for a cube (lowest cross-validated RMS error) or the one named."""
+    models = ALL_MODELS if model is None else (model,)
+    laws, scores, data, train, held = fit_all(cube, models, target, exclude_unstable,
+                                              hold_out, seed)
+    best = model or min(scores, key=lambda m: (scores[m]["rms_relative_error"]
+                                               if scores[m]["rms_relative_error"] is not None
+                                               else np.inf))
+    law = laws[best]
+    law.target = target
+    law.cross_validation = dict(scores[best], model=best, scheme=(
+        "leave-one-point-out" if len(train) <= 10 else "10-fold over design points"), error_definition=(
+        "|p_law - p_micro| / max(p_micro) per held-out curve, strain > 0"),
+        all_models=scores)
+    law.held_out = [{n: float(data.factors[i, j]) for j, n in enumerate(data.names)}
+                    for i in held]
+    law.excluded = data.counts
+    law.provenance = dict(data.provenance, fitted=_dt.datetime.now(_dt.timezone.utc)
+                          .isoformat(timespec="seconds"))
+    # lateral behaviour: W/W0 − 1 = c ε, least squares through the origin, all points
+    e = np.broadcast_to(data.strain, data.width_ratio.shape)
+    c = float(np.sum(e * (data.width_ratio - 1)) / max(np.sum(e * e), 1e-300))
+    per = (np.sum(e * (data.width_ratio - 1), 1) / np.maximum(np.sum(e * e, 1), 1e-300))
+    law.lateral = {"model": "linear", "width_strain_per_strain": c,
+                   "std_over_points": float(per.std()),
+                   "definition": "W/W0 - 1 = width_strain_per_strain * strain"}
+    law.monotone = check_monotone(law, data, train)
+    return law
+
+
+def check_monotone(law, data, idx):
+    dense = np.linspace(0, data.strain.max(), 200)[1:]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ValidityWarning)
+        for i in idx:
+            fac = {n: data.factors[i, j] for j, n in enumerate(data.names)}
+            if not np.all(law.tangent(dense, **fac) > 0):
+                return False
+            if not np.all(np.diff(law.stress(dense, **fac)) > 0):
+                return False
+    return True
