@@ -56,6 +56,68 @@ def _sweep(args):
     return 0
 
 
+def _fit(args):
+    import warnings
+    import xarray as xr
+    from .law.fit import fit
+    with xr.open_dataset(args.cube) as cube:
+        cube = cube.load()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit(cube, model=args.model, target=args.target,
+                  exclude_unstable=args.exclude_unstable)
+    law.to_json(args.output)
+    ex = law.excluded
+    print(f"fit: {ex['used']} of {ex['points']} points used ({ex['failed']} failed, "
+          f"{ex['not_converged']} not converged, {ex.get('unstable', 0)} with an indefinite "
+          f"tangent{' excluded' if args.exclude_unstable else ' kept'}); "
+          f"{len(law.held_out)} held out for the continuum check", file=sys.stderr)
+    print(f"{'model':<12} {'CV rms rel. error':>18} {'CV max rel. error':>18}")
+    for name, sc in law.cross_validation["all_models"].items():
+        rms, mx = sc["rms_relative_error"], sc["max_relative_error"]
+        mark = " <- chosen" if name == law.model else ""
+        print(f"{name:<12} {_pct(rms):>18} {_pct(mx):>18}{mark}")
+    print(f"fit: law {law.model} ({law.target}), monotone: {law.monotone}; wrote {args.output}",
+          file=sys.stderr)
+    if args.plots:
+        from .plots import law_figures
+        for p in law_figures(law, cube, args.plots):
+            print(f"fit: plot {p}", file=sys.stderr)
+    return 0
+
+
+def _pct(v):
+    return "diverged" if v is None else f"{100 * v:.2f} %"
+
+
+def _parse_at(text, law):
+    at = {}
+    for item in filter(None, (text or "").split(",")):
+        key, _, value = item.partition("=")
+        if not _:
+            raise SystemExit(f"multiscale-tow: error: --at expects name=value, got {item!r}")
+        at[key.strip()] = float(value)
+    for name in law.regressors.names:   # unset factors: the middle of the fitted range
+        if name not in at:
+            rng = law.validity[name]
+            at[name] = 0.5 * (rng["min"] + rng["max"])
+            print(f"export: {name} not given, using the middle of its range: {at[name]:g}",
+                  file=sys.stderr)
+    return at
+
+
+def _export(args):
+    from .law.export import export
+    from .law.fit import Law
+    law = Law.from_json(args.law)
+    at_list = [_parse_at(a, law) for a in (args.at or [""])]
+    files = export(law, args.format, args.output, at_list, units=args.units,
+                   strain_max=args.strain_max, points=args.points, vary=args.vary)
+    for f in files:
+        print(f"export: wrote {f}", file=sys.stderr)
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="multiscale-tow",
@@ -95,16 +157,51 @@ def build_parser():
                    help="discard finished points made with a different design")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser("fit", help="fit a transverse-compression law to a result cube",
+                       description="Fit the law models to a cube, score them by "
+                                   "cross-validation over design points, and write the "
+                                   "best (or the named) law as JSON.")
+    p.add_argument("cube", metavar="CUBE.nc")
+    p.add_argument("-o", "--output", default="law.json", metavar="LAW.json")
+    p.add_argument("--model", default=None,
+                   choices=["power", "exponential", "toll", "spline"],
+                   help="fit this model only (default: the best by CV error)")
+    p.add_argument("--target", default="pressure", choices=["pressure", "stress"],
+                   help="pressure = plate force / initial width (default); stress = "
+                        "Love-Weber -stress_yy")
+    p.add_argument("--exclude-unstable", action="store_true",
+                   help="leave out points whose tangent was indefinite")
+    p.add_argument("--plots", default=None, metavar="DIR", help="write fit plots into DIR")
+    p.set_defaults(func=_fit)
+
+    p = sub.add_parser("export", help="write a law as a table for a forming code",
+                       description="Write a fitted law as CSV (+ JSON sidecar), an LS-DYNA "
+                                   "deck or an Abaqus material.")
+    p.add_argument("law", metavar="LAW.json")
+    p.add_argument("--format", required=True, choices=["csv", "lsdyna", "abaqus"])
+    p.add_argument("--at", action="append", metavar="NAME=VALUE,...",
+                   help="factor values; give --at several times for an LS-DYNA table")
+    p.add_argument("--vary", default=None, metavar="NAME",
+                   help="the factor an LS-DYNA *DEFINE_TABLE_2D runs over")
+    p.add_argument("-o", "--output", required=True, metavar="FILE")
+    p.add_argument("--units", default=None, choices=["SI", "mm-ms-kg", "mm-s-tonne"],
+                   help="unit system (default: SI for csv/abaqus, mm-s-tonne for lsdyna)")
+    p.add_argument("--strain-max", type=float, default=None,
+                   help="largest strain of the table (default: the law's validity)")
+    p.add_argument("--points", type=int, default=21, help="points of the table (default 21)")
+    p.set_defaults(func=_export)
     return parser
 
 
 def main(argv=None):
     from .scene import SceneError
+    from .law.fit import LawError
     from .sweep import DesignError, SweepError
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SceneError, DesignError, SweepError) as exc:
+    except (SceneError, DesignError, SweepError, LawError, FileNotFoundError) as exc:
         print(f"multiscale-tow: error: {exc}", file=sys.stderr)
         return 2
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["micro_figures", "cross_section", "force_curve", "coating_curve"]
+__all__ = ["micro_figures", "cross_section", "force_curve", "coating_curve", "law_figures"]
 
 
 def _plt():
@@ -85,3 +85,50 @@ def micro_figures(ds, model, outdir) -> list[Path]:
         fig.savefig(written[-1], dpi=150)
         plt.close(fig)
     return written
+
+
+def law_figures(law, cube, outdir) -> list[Path]:
+    """fit_curves.png (law vs cube per design point) and fit_cv.png (CV error per model)."""
+    import warnings
+    from .law.fit import ValidityWarning, prepare
+    plt = _plt()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    data = prepare(cube, law.target)
+    held = [tuple(h.values()) for h in law.held_out]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    dense = np.linspace(0, data.strain.max(), 100)
+    for i in range(len(data.p)):
+        fac = {n: data.factors[i, j] for j, n in enumerate(data.names)}
+        is_held = tuple(fac.values()) in held
+        color = f"C{i % 10}"
+        ax.plot(100 * data.strain, data.p[i] / 1e6, "o" if not is_held else "s", ms=3,
+                color=color, mfc="none" if is_held else color)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ValidityWarning)
+            ax.plot(100 * dense, law.stress(dense, **fac) / 1e6, "-", lw=0.8, color=color)
+    ax.set_xlabel("transverse strain [%]")
+    ax.set_ylabel(f"{law.target} [MPa]")
+    ax.set_title(f"law '{law.model}' (lines) vs micro (o: fitted, open squares: held out)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = [outdir / "fit_curves.png"]
+    fig.savefig(out[0], dpi=150)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    names = list(law.cross_validation["all_models"])
+    rms = [law.cross_validation["all_models"][n]["rms_relative_error"] for n in names]
+    mx = [law.cross_validation["all_models"][n]["max_relative_error"] for n in names]
+    xs = np.arange(len(names))
+    ax.bar(xs - 0.2, [100 * (v if v is not None else np.nan) for v in rms], 0.4, label="RMS")
+    ax.bar(xs + 0.2, [100 * (v if v is not None else np.nan) for v in mx], 0.4, label="max")
+    ax.set_xticks(xs, [n + (" (diverged)" if r is None else "") for n, r in zip(names, rms)])
+    ax.set_ylabel("cross-validated error [%]")
+    ax.set_title("held-out error per model")
+    ax.legend()
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    out.append(outdir / "fit_cv.png")
+    fig.savefig(out[1], dpi=150)
+    plt.close(fig)
+    return out

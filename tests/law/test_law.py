@@ -1,0 +1,153 @@
+"""Law fitting: recovers known laws, honest errors, exact JSON, clear failures."""
+import json
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from multiscale_tow.law import Law, LawError, fit
+from multiscale_tow.law.fit import ValidityWarning
+
+# a strain range long enough for the curve shapes to differ beyond the noise
+STRAIN = np.linspace(0, 0.3, 13)
+AR = np.array([2.0, 4.0, 8.0])
+EF = np.array([230e9, 300e9, 400e9, 600e9])
+
+
+def synthetic_cube(kind, noise=0.01, seed=0):
+    """A cube made from a known law: (aspect_ratio, fiber_modulus, strain)."""
+    rng = np.random.default_rng(seed)
+    a, e, s = np.meshgrid(AR, EF, STRAIN, indexing="ij")
+    width0 = 1e-3
+    vf0 = 0.5 * (a / 2) ** 0.1          # packing: fibre fraction grows with aspect ratio
+    if kind == "toll":
+        ke = 2e3 * (e / 3e11) ** 1.0 * (a / 4) ** 0.3
+        n = 4.0 * np.ones_like(a)
+        p = ke * (vf0 ** n) * ((1 - s) ** (-n) - 1)
+    else:  # power
+        p = 5e8 * (e / 3e11) * (a / 4) ** -0.2 * s ** 1.5
+    p = p * np.exp(noise * rng.standard_normal(p.shape))
+    force = p * width0
+    dims = ("aspect_ratio", "fiber_modulus", "strain")
+    ones = np.ones_like(force)
+    return xr.Dataset(
+        {"force": (dims, force, {"units": "N/m"}),
+         "width": (dims, width0 * ones * (1 - 0.1 * s), {"units": "m"}),
+         "volume_fraction": (dims, vf0 / (1 - s), {"units": "1"}),
+         "stress_yy": (dims, -p, {"units": "Pa"}),
+         "converged": (dims, ones.astype(np.int8)),
+         "status": (dims[:2], np.ones(a.shape[:2], np.int8)),
+         "first_unstable_strain": (dims[:2], np.full(a.shape[:2], np.nan))},
+        coords={"aspect_ratio": AR, "fiber_modulus": EF, "strain": STRAIN})
+
+
+@pytest.mark.parametrize("kind", ["toll", "power"])
+def test_fit_recovers_the_generating_law_within_its_uncertainty(kind):
+    cube = synthetic_cube(kind)
+    law = fit(cube)
+    assert law.model == kind
+    names, cols, coef, se = law.parameter_table()
+    # log-linear exponents of the factors (standardised log regressors -> divide by scale)
+    reg = law.regressors
+    j_ef = 1 + reg.names.index("fiber_modulus")
+    j_ar = 1 + reg.names.index("aspect_ratio")
+    first = 0  # the first parameter carries the factor dependence in both laws
+    exp_ef = coef[first, j_ef] / reg.scale[j_ef - 1]
+    exp_ar = coef[first, j_ar] / reg.scale[j_ar - 1]
+    se_ef = se[first, j_ef] / reg.scale[j_ef - 1]
+    se_ar = se[first, j_ar] / reg.scale[j_ar - 1]
+    true_ef, true_ar = (1.0, 0.3) if kind == "toll" else (1.0, -0.2)
+    assert abs(exp_ef - true_ef) < 4 * se_ef + 1e-3
+    assert abs(exp_ar - true_ar) < 4 * se_ar + 1e-3
+    # the exponent n / 1.5 itself
+    n_fit = np.exp(coef[1, 0])
+    n_true = 4.0 if kind == "toll" else 1.5
+    assert abs(np.log(n_fit / n_true)) < 4 * se[1, 0] + 1e-3
+    # CV error of the right model is at the noise level (1 %)
+    assert law.cross_validation["rms_relative_error"] < 0.03
+    assert law.monotone
+
+
+def test_held_out_points_are_reproducible_and_not_fitted():
+    cube = synthetic_cube("toll")
+    a, b = fit(cube, model="toll"), fit(cube, model="toll")
+    assert a.held_out == b.held_out and 1 <= len(a.held_out) <= 4
+    assert a.excluded["used"] == 12
+
+
+def test_json_round_trip_is_exact_and_has_the_contract_keys(tmp_path):
+    law = fit(synthetic_cube("power"))
+    text = law.to_json(tmp_path / "law.json")
+    d = json.loads(text)
+    for key in ("model", "parameters", "covariance", "validity", "cross_validation",
+                "held_out", "provenance"):
+        assert key in d
+    for key in ("rms_relative_error", "max_relative_error"):
+        assert 0 <= d["cross_validation"][key] < 1
+    assert set(d["validity"]) == {"strain", "aspect_ratio", "fiber_modulus"}
+    back = Law.from_json(tmp_path / "law.json")
+    assert back.to_json() == text
+    f = dict(aspect_ratio=5.0, fiber_modulus=3.3e11)
+    np.testing.assert_array_equal(back.stress(STRAIN, **f), law.stress(STRAIN, **f))
+
+
+def test_outside_validity_warns_or_raises():
+    law = fit(synthetic_cube("power"), model="power")
+    with pytest.warns(ValidityWarning):
+        law.stress(0.02, aspect_ratio=20.0, fiber_modulus=3e11)
+    with pytest.raises(LawError):
+        law.stress(0.02, strict=True, aspect_ratio=4.0, fiber_modulus=3e11 * 10)
+
+
+def test_tangent_is_the_derivative_of_the_stress():
+    for model in ("power", "toll", "spline", "exponential"):
+        law = fit(synthetic_cube("toll"), model=model)
+        e = np.linspace(0.005, 0.045, 9)
+        f = dict(aspect_ratio=4.0, fiber_modulus=3e11)
+        h = 1e-6
+        fd = (law.stress(e + h, **f) - law.stress(e - h, **f)) / (2 * h)
+        np.testing.assert_allclose(law.tangent(e, **f), fd, rtol=1e-4)
+
+
+def test_bad_cubes_and_models_raise_clear_errors():
+    cube = synthetic_cube("toll")
+    with pytest.raises(LawError, match="force"):
+        fit(cube.drop_vars("force"))
+    failed = cube.copy()
+    failed["status"] = failed.status * 0 + 2
+    with pytest.raises(LawError, match="no usable design point"):
+        fit(failed)
+    with pytest.raises(LawError, match="unknown model"):
+        fit(cube, model="magic")
+
+
+def test_non_converged_points_are_excluded_and_counted():
+    cube = synthetic_cube("toll")
+    conv = cube.converged.values.copy()
+    conv[0, 0, 5] = 0
+    cube["converged"] = (cube.converged.dims, conv)
+    law = fit(cube, model="toll")
+    assert law.excluded["not_converged"] == 1 and law.excluded["used"] == 11
+
+
+def test_real_cube_from_a_sweep_gives_a_monotone_law_with_cv_errors(tmp_path):
+    from multiscale_tow.sweep import Design, run
+    design = Design.from_toml_text('''
+[base.tow]
+semi_axes = [0.08e-3, 0.04e-3]
+[base.loading]
+increments = 5
+final_strain = 0.04
+[factors]
+aspect_ratio = [1.5, 2.0, 3.0]
+fiber_modulus = [230e9, 400e9]
+''')
+    cube = run(design, tmp_path / "c.nc", workers=2, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit(cube)
+    assert law.monotone
+    cv = law.cross_validation
+    assert np.isfinite(cv["rms_relative_error"]) and cv["max_relative_error"] >= cv["rms_relative_error"]
+    assert len(law.held_out) == 1
