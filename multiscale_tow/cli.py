@@ -118,6 +118,19 @@ def _export(args):
     return 0
 
 
+def _run(args):
+    import time
+    from .pipeline import run_pipeline
+    from .sweep import Design
+    design = Design.from_toml(args.design) if args.design else None
+    t0 = time.perf_counter()
+    paths, times = run_pipeline(design, args.output, workers=args.workers,
+                                progress=not args.quiet and None)
+    print(f"run: done in {time.perf_counter() - t0:.1f} s; index {paths['report.md']}",
+          file=sys.stderr)
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="multiscale-tow",
@@ -191,6 +204,19 @@ def build_parser():
                    help="largest strain of the table (default: the law's validity)")
     p.add_argument("--points", type=int, default=21, help="points of the table (default 21)")
     p.set_defaults(func=_export)
+
+    p = sub.add_parser("run", help="the main job: sweep, fit, exports, plots, report",
+                       description="Run the default (or given) design, fit the law, "
+                                   "write the LS-DYNA, Abaqus and CSV exports and the "
+                                   "plots, and an index report.md. Reruns reuse "
+                                   "finished work.")
+    p.add_argument("--design", default=None, metavar="FILE",
+                   help="design file (default: the embedded default design)")
+    p.add_argument("-o", "--output", default="multiscale-tow-out", metavar="DIR",
+                   help="output folder (default: ./multiscale-tow-out/)")
+    p.add_argument("--workers", type=int, default=None, metavar="N")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
     return parser
 
 

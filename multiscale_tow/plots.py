@@ -132,3 +132,32 @@ def law_figures(law, cube, outdir) -> list[Path]:
     fig.savefig(out[1], dpi=150)
     plt.close(fig)
     return out
+
+
+def sweep_figure(cube, outdir) -> Path:
+    """sweep_force.png: force vs strain of every done point, coloured by the first factor."""
+    plt = _plt()
+    outdir = Path(outdir)
+    dims = [d for d in cube.force.dims if d != "strain"]
+    stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
+    fig, ax = plt.subplots(figsize=(6, 4))
+    first = dims[0] if dims and dims[0] != "sample" else None
+    values = stacked[first].values if first else np.zeros(stacked.sizes["point"])
+    norm = plt.Normalize(values.min(), values.max() if values.max() > values.min() else values.min() + 1)
+    cmap = plt.get_cmap("viridis")
+    for k in range(stacked.sizes["point"]):
+        f = stacked.force.isel(point=k).values
+        if np.isfinite(f).any():
+            ax.plot(100 * cube.strain.values, f / 1e3, lw=0.8, color=cmap(norm(values[k])))
+    if first:
+        sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+        fig.colorbar(sm, ax=ax, label=first)
+    ax.set_xlabel("transverse strain [%]")
+    ax.set_ylabel("plate force, full tow [kN/m]")
+    ax.set_title(f"sweep: {stacked.sizes['point']} design points")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = outdir / "sweep_force.png"
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
