@@ -184,15 +184,25 @@ class Model:
                     if tangent else None)
             sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, kmat))
         for elems, f, kmat in sets:
-            dofs = np.stack([2 * elems.i, 2 * elems.i + 1, 2 * elems.j, 2 * elems.j + 1], 1)
-            sv = np.concatenate([-np.ones_like(elems.sj), elems.sj], axis=1)
-            grad = f[:, [0, 1, 0, 1]] * sv
-            hess = None
-            if tangent:
-                hess = ((sv[:, :, None] * sv[:, None, :])
-                        * kmat[:, [0, 1, 0, 1]][:, :, [0, 1, 0, 1]])
+            dofs, sv, svsv = self._layout(elems)
+            grad = np.tile(f, (1, 2)) * sv
+            hess = svsv * np.tile(kmat, (1, 2, 2)) if tangent else None
             blocks.append((dofs, grad, hess))
         return total, blocks
+
+    def _layout(self, elems):
+        """Element dofs and end signs of an interaction list (cached per list)."""
+        cache = self.__dict__.setdefault("_layout_cache", {})
+        key = id(elems.i)
+        hit = cache.get(key)
+        if hit is None or hit[0] is not elems.i:
+            dofs = np.stack([2 * elems.i, 2 * elems.i + 1, 2 * elems.j, 2 * elems.j + 1], 1)
+            sv = np.concatenate([-np.ones_like(elems.sj), elems.sj], axis=1)
+            hit = (elems.i, dofs, sv, sv[:, :, None] * sv[:, None, :])
+            if len(cache) > 16:
+                cache.clear()
+            cache[key] = hit
+        return hit[1:]
 
     def gradient(self, blocks):
         """Assemble the gradient (2N,) [N/m] from element blocks."""

@@ -3,7 +3,9 @@
 This module knows no physics. A *problem* supplies
 
 * ``set_load(t)``: prescribe the load parameter (here: the plate position);
-* ``evaluate(u)``: energy, gradient (all dofs) and tangent for the free dofs;
+* ``evaluate(u)``: energy, gradient (all dofs) and tangent (all dofs, prescribed
+  rows and columns replaced by a positive diagonal), in the order ``ordering``
+  (an attribute: the tangent's row i is dof ``ordering[i]``);
 * ``energy(u)``: the energy alone (line search);
 * ``free``: boolean mask of the free dofs;
 * ``update_constraints(u, g, release)``: update an active set (plate contact),
@@ -32,7 +34,7 @@ stops with a message.
 The shift changes the path to the solution, never the solution: convergence is
 judged on the unshifted residual.
 
-The factorisation is SuperLU with a symmetric ordering and diagonal pivoting, so for
+The factorisation is SuperLU in the problem's (symmetric) ordering with diagonal pivoting, so for
 the symmetric tangent ``U``'s diagonal is ``D`` of ``K = L D Lᵀ`` and, by Sylvester's
 law of inertia, its negative entries count the negative eigenvalues of K on the free
 dofs. At every converged state that count is reported (``negative_eigenvalues``).
@@ -77,7 +79,8 @@ class StepReport:
 
 
 def _factor(mat):
-    return sla.splu(mat, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+    # the problem orders its matrices (reverse Cuthill-McKee): keep that order
+    return sla.splu(mat, permc_spec="NATURAL", diag_pivot_thresh=0.0,
                     options=dict(SymmetricMode=True))
 
 
@@ -141,7 +144,9 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         else:
             return StepReport(False, it, res, "the tangent could not be factorised "
                               "by any shift")
-        du = lu.solve(-gf)
+        perm = problem.ordering
+        du = np.empty_like(gf)
+        du[perm] = lu.solve(-gf[perm])
         du[~free] = 0.0
         if not np.all(np.isfinite(du)):
             return StepReport(False, it, res, "the linear solve returned NaN")

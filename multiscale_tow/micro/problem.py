@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .model import Model, Pairs
 
@@ -114,6 +115,7 @@ class PlateProblem:
         e, blocks = self.model.element_terms(x, pairs, self.rods, energy=energy)
         g = self.model.gradient(blocks)
         pattern = self._pattern_for(pairs, blocks)
+        self.ordering = pattern.perm
         return e, g, pattern.matrix(blocks, self.free, self.stiffness_scale)
 
     def gradient(self, u):
@@ -139,7 +141,11 @@ class PlateProblem:
 
 
 class _Pattern:
-    """Sparsity pattern of the tangent for one list of interactions, built once."""
+    """Sparsity pattern of the tangent for one list of interactions, built once.
+
+    The matrix it returns is in the order ``perm``: entry (i, j) couples dofs
+    ``perm[i]`` and ``perm[j]``.
+    """
 
     def __init__(self, dof_blocks, n_dof):
         rows = [np.repeat(d, 4, axis=1).ravel() for d in dof_blocks]
@@ -147,13 +153,20 @@ class _Pattern:
         diag = np.arange(n_dof)
         rows = np.concatenate(rows + [diag]).astype(np.int64)
         cols = np.concatenate(cols + [diag]).astype(np.int64)
+        # the matrix is built in reverse Cuthill-McKee order (computed once per list):
+        # SuperLU then factorises it in that order, faster here than its own orderings
+        struct = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_dof, n_dof))
+        self.perm = reverse_cuthill_mckee(struct, symmetric_mode=True).astype(np.int64)
+        where = np.empty(n_dof, dtype=np.int64)
+        where[self.perm] = np.arange(n_dof)
+        rows, cols = where[rows], where[cols]
         key = cols * n_dof + rows          # column-major: CSC order
         uniq, self.inv = np.unique(key, return_inverse=True)
         self.row = uniq % n_dof
         self.col = uniq // n_dof
         self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.col, minlength=n_dof))])
         self.n_entries = len(rows) - n_dof
-        self.diag_pos = self.inv[self.n_entries:]
+        self.diag_pos = self.inv[self.n_entries:]   # diagonal slot of each original dof
         self.n_dof = n_dof
         self._free = None
 
@@ -162,7 +175,8 @@ class _Pattern:
         data = np.bincount(self.inv[:self.n_entries], weights=vals, minlength=len(self.row))
         if self._free is None or not np.array_equal(self._free, free):
             self._free = free.copy()
-            self._drop = ~(free[self.row] & free[self.col])
+            fp = free[self.perm]
+            self._drop = ~(fp[self.row] & fp[self.col])
         data[self._drop] = 0.0
         data[self.diag_pos[~free]] = scale
         return sp.csc_matrix((data, self.row, self.indptr), shape=(self.n_dof, self.n_dof))
