@@ -79,8 +79,11 @@ class StepReport:
 
 
 def _factor(mat):
-    # the problem orders its matrices (reverse Cuthill-McKee): keep that order
-    return sla.splu(mat, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+    # the problem orders its matrices (reverse Cuthill-McKee): below ~3000 dofs that
+    # order is the fastest to factorise (measured: 1.0 vs 1.6 ms at 1280 dofs); above,
+    # minimum degree fills less (5.6 vs 9.2 ms at 4762 dofs, 81 vs 404 ms at 37122)
+    spec = "NATURAL" if mat.shape[0] < 3000 else "MMD_AT_PLUS_A"
+    return sla.splu(mat, permc_spec=spec, diag_pivot_thresh=0.0,
                     options=dict(SymmetricMode=True))
 
 
