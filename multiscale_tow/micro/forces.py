@@ -34,38 +34,44 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
 
     The stiffness jumps at ``s = d``, exactly where every pair of the reference
     lattice sits; Newton's method then cycles between the two slopes on round-off
-    sized displacements. The secant stiffness is therefore blended linearly over a
-    band of width 2·band·d (band = 1e-6): ``|s − d| < band·d`` for bonded pairs,
-    ``−2 band·d < s − d < 0`` for the others (so a pair that does not touch feels
-    nothing). Outside the band the law is exact, the force is zero at ``s = d``,
-    inside the band it differs from the sharp law by at most ``k·band·d/2`` and the
-    tangent is continuous at ``s = d``.
+    sized displacements. The tangent is therefore blended linearly (from k to k_sep
+    or 0) over a band of width 2·band·d (band = 1e-6): ``|s − d| < band·d`` for
+    bonded pairs, ``−2 band·d < s − d < 0`` for the others (a pair that does not touch
+    feels nothing). The tangent stays between its two values. For bonded pairs the
+    law is exact outside the band and the force at ``s = d`` is
+    ``−(k − k_sep)·band·d/4`` (0.37 N/m for the paper, a pre-load 1e-11 of a contact
+    force at 1 % strain); for the others the contact force is
+    ``k (s − d + band·d)``, offset by ``k·band·d``.
     """
     gap = s - d
     k_out = np.where(bonded, k_sep, 0.0)
     w = band * d
-    # the band: [−w, w] for bonded pairs (the reference lattice sits at its centre),
-    # [−2w, 0] for the others, so that a pair that does not touch feels no force
+    # the band: [−w, w] for bonded pairs, [−2w, 0] for the others (a pair that does not
+    # touch feels nothing). The tangent goes linearly from k to k_out across it, so it
+    # stays between the two; the force is anchored at the band's upper end.
     lo = np.where(bonded, -w, -2 * w)
     hi = lo + 2 * w
     slope = (k_out - k) / (2 * w)
     below, above = gap <= lo, gap >= hi
     gm = np.clip(gap, lo, hi)
-    # secant stiffness blended in the band, force = S(g) g: exact outside the band,
-    # zero at g = 0 (the reference lattice stays force-free), tangent continuous at 0
-    secant = k + slope * (gm - lo)
-    f = np.where(below, k * gap, np.where(above, k_out * gap, secant * gm))
-    stiff = np.where(below, k, np.where(above, k_out, secant + slope * gm))
+
+    def prim(g):      # ∫ tangent
+        return k * g + slope * (g - lo) ** 2 / 2
+
+    f_band = k_out * hi - (prim(hi) - prim(gm))
+    f_lo = k_out * hi - (prim(hi) - prim(lo))
+    f = np.where(above, k_out * gap, np.where(below, f_lo + k * (gap - lo), f_band))
+    stiff = np.where(above, k_out, np.where(below, k, k + slope * (gm - lo)))
     if not energy:
         return None, f, stiff
 
-    def prim(g):  # antiderivative of the band force
-        return k * g * g / 2 + slope * (g ** 3 / 3 - lo * g * g / 2)
-    # energy exact (½ k_out g²) on the open side, continuous through the band; on the
-    # contact side it differs from ½ k g² by a constant of order k (band d)²
-    e_band = k_out * hi * hi / 2 - (prim(hi) - prim(gm))
+    def prim2(g):     # ∫∫ tangent
+        return k * g * g / 2 + slope * (g - lo) ** 3 / 6
+    c = k_out * hi - prim(hi)
+    e_band = k_out * hi * hi / 2 - (c * (hi - gm) + prim2(hi) - prim2(gm))
+    e_lo = k_out * hi * hi / 2 - (c * (hi - lo) + prim2(hi) - prim2(lo))
     e = np.where(above, k_out * gap * gap / 2,
-                 np.where(below, e_band + k * (gap * gap - lo * lo) / 2, e_band))
+                 np.where(below, e_lo + f_lo * (gap - lo) + k * (gap - lo) ** 2 / 2, e_band))
     return e, f, stiff
 
 
