@@ -37,6 +37,7 @@ class Tow:
     seed: int = 0                                       #: random packing seed
     filaments: str = ""                                 #: CSV of centres x,y [m]
     symmetry: str = "quarter"                           #: quarter | full
+    bond_gap: float = 0.05                              #: pairs closer than d (1 + bond_gap) are bonded
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,7 @@ _OUTPUT_FIELDS = ("force", "coating", "positions")
 _RANGES = {
     ("tow", "fiber_diameter"): (0.0, None, False),
     ("tow", "volume_fraction"): (0.0, 0.80, False),
+    ("tow", "bond_gap"): (0.0, 0.4, True),
     ("fiber", "modulus"): (0.0, None, False),
     ("fiber", "poisson_ratio"): (-1.0, 0.5, False),
     ("fiber", "transverse_modulus"): (0.0, None, True),

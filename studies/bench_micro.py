@@ -17,7 +17,9 @@ CASES = {
     "paper quarter (square, 50 inc.)": {},
     "paper full tow (square, 50 inc.)": {"tow.symmetry": "full"},
     "12K full tow (square, a/b = 8)": {"tow.symmetry": "full",
-                                         "tow.semi_axes": [2.2e-3, 0.275e-3]},
+                                         "tow.semi_axes": [1.75e-3, 0.219e-3]},
+    "24K full tow (square, a/b = 8)": {"tow.symmetry": "full",
+                                         "tow.semi_axes": [2.47e-3, 0.309e-3]},
     "12K full tow (random Vf 0.6)": {"tow.symmetry": "full", "tow.packing": "random",
                                      "tow.semi_axes": [2.0e-3, 0.25e-3]},
 }
@@ -34,7 +36,6 @@ model = build_model(scene)
 ds = mt.solve(scene, progress=False, model=model)
 t2 = time.perf_counter()
 print(json.dumps({"filaments": int(model.full_count), "modelled": int(model.n),
-                  "build_s": t1 and (ds.attrs["wall_time"]),
                   "solve_s": t2 - t1, "process_s": t2 - t0 + 0.0,
                   "iterations": int(ds.newton_iterations.sum()),
                   "status": ds.attrs["status"], "message": ds.attrs["message"],

@@ -83,6 +83,7 @@ class Model:
     johnson: JohnsonContact | None
     full_count: int            # filaments of the full tow
     k_t: float = 0.0           # stick stiffness of bonded pairs [N/m per m]
+    bond_gap: float = 0.0      # pairs closer than d (1 + bond_gap) are bonded
 
     @property
     def n(self):
@@ -127,6 +128,14 @@ class Model:
         else:
             phi, dphi, ddphi = linear_contact(s, self.d, self.k, self.k_sep, pairs.bonded,
                                               energy=energy)
+        if self.bond_gap > 0:
+            # a bonded pair with a reference gap s0 > d: its separation spring rests at
+            # s0, i.e. a constant k_sep (d − s0) is added (zero for touching pairs)
+            c = np.where(pairs.bonded, self.k_sep * (self.d - np.maximum(pairs.s_ref, self.d)),
+                         0.0)
+            dphi = dphi + c
+            if energy:
+                phi = phi + c * (s - np.maximum(pairs.s_ref, self.d))
         return r, s, phi, dphi, ddphi
 
     def rod_terms(self, rods, x, energy=True):
@@ -301,8 +310,9 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
     k_sep = scene.contact.separation_stiffness_ratio * k
 
     # reference-touching pairs (separation springs), found on the full tow
-    # touching = round-off close; the random packer keeps a gap of 1e-6 d (not touching)
-    touch = cKDTree(full).query_pairs(d * (1 + 1e-9), output_type="ndarray")
+    # bonded: touching to round-off, or closer than d (1 + tow.bond_gap)
+    bond_gap = scene.tow.bond_gap
+    touch = cKDTree(full).query_pairs(d * (1 + max(bond_gap, 1e-9)), output_type="ndarray")
     if len(touch):
         s0 = np.linalg.norm(full[touch[:, 1]] - full[touch[:, 0]], axis=1)
         bonded = _from_full_edges(touch, owner, sign, mult, s0, True)
@@ -328,7 +338,8 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
                  rods=rods, bonded=bonded, d=d, k=k, k_sep=k_sep,
                  rod_stiffness=scene.coating.modulus * h, johnson=johnson,
                  full_count=len(full),
-                 k_t=scene.contact.tangential_stiffness_ratio * k)
+                 k_t=scene.contact.tangential_stiffness_ratio * k,
+                 bond_gap=bond_gap)
 
 
 def _symmetrise_edges(x, edges, d):
