@@ -5,6 +5,7 @@
 >>> scene.tow.packing, scene.tow.symmetry
 ('square', 'quarter')
 """
+from . import packing
 from .scene import Scene, SceneError
 from .micro.solve import solve
 

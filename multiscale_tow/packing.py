@@ -206,13 +206,62 @@ def boundary_loop(x, d, alpha=None):
     circ = la * lb * lc / np.maximum(2 * area2, 1e-300)
     hull = set(np.unique(tri.convex_hull))
     alpha = alpha or 1.0 * d
+    edges = np.concatenate([simp[:, [0, 1]], simp[:, [1, 2]], simp[:, [2, 0]]])
+    short = edges[np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1) <= 1.5 * d]
     for _ in range(40):
         keep = (circ <= alpha) & (area2 > 1e-12 * d * d)
         loop = _outer_loop(simp[keep], cross[keep], x)
+        if loop is not None:
+            inside = _inside_polygon(x, x[loop])
+            blocked = set(np.unique(simp[keep])) | set(np.flatnonzero(inside))
+            loop = _attach_spikes(loop, blocked, short, n)
         if loop is not None and hull.issubset(loop):
             return np.array(loop)
         alpha *= 1.25
     raise RuntimeError("could not find the tow outline")  # unreachable for real inputs
+
+
+def _inside_polygon(pts, poly):
+    """Points strictly inside a polygon (even-odd ray casting), vectorised."""
+    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
+    x0, y0 = poly[:, 0][None, :], poly[:, 1][None, :]
+    x1, y1 = np.roll(poly[:, 0], -1)[None, :], np.roll(poly[:, 1], -1)[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = ((y0 > y) != (y1 > y)) & (x < (x1 - x0) * (y - y0) / (y1 - y0) + x0)
+    return cross.sum(axis=1) % 2 == 1
+
+
+def _attach_spikes(loop, covered, short, n):
+    """Insert one-filament-wide spikes (rows sticking out of the outline) into the loop.
+
+    A spike has no triangle, so the alpha shape misses it; the belt runs out along it
+    and back (both sides of the row), as for a single-row tow.
+    """
+    adj = [[] for _ in range(n)]
+    for u, v in short:
+        adj[u].append(v)
+        adj[v].append(u)
+    seen = set(covered) | set(loop)
+    out = []
+    for p in loop:
+        out.append(p)
+        stack = [(p, iter(adj[p]))]
+        while stack:       # depth-first Euler tour through uncovered filaments
+            node, it = stack[-1]
+            nxt = next((c for c in it if c not in seen), None)
+            if nxt is None:
+                stack.pop()
+                if stack:
+                    out.append(stack[-1][0])
+                continue
+            seen.add(nxt)
+            out.append(nxt)
+            stack.append((nxt, iter(adj[nxt])))
+    # the tour returns to p after each excursion: drop the immediate repeats
+    clean = [out[0]] + [b for a, b in zip(out, out[1:]) if b != a]
+    if len(clean) > 1 and clean[-1] == clean[0]:
+        clean.pop()
+    return clean
 
 
 def _outer_loop(simp, cross, x):

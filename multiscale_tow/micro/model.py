@@ -324,7 +324,10 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
     # coating belt along the outline of the full tow
     h = scene.coating.thickness
     if h > 0 and len(full) > 1:
-        loop = packing.boundary_loop(full, d)
+        # lattices: the outline at 1 d follows the staircase exactly; irregular packings
+        # have gaps, and at 2 d the belt spans them instead of dipping into the tow
+        lattice = scene.tow.packing in ("square", "hexagonal") and not scene.tow.filaments
+        loop = packing.boundary_loop(full, d, alpha=None if lattice else 2.0 * d)
         edges = np.stack([loop, np.roll(loop, -1)], axis=1)
         edges = edges[edges[:, 0] != edges[:, 1]]
         if not quarter:
