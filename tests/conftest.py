@@ -20,3 +20,20 @@ def column_scene(path, n_quarter, **changes):
             "loading.increments": 4}
     base.update(changes)
     return Scene.paper().replace(base)
+
+
+#: a small grid design on a 0.16 x 0.08 mm tow (about 25 filaments in the quarter)
+SMALL_DESIGN = """
+[base.tow]
+semi_axes = [0.08e-3, 0.04e-3]
+[base.loading]
+increments = {increments}
+final_strain = {final_strain}
+[factors]
+{factors}
+"""
+
+
+def small_design(factors, increments=4, final_strain=0.03):
+    return SMALL_DESIGN.format(factors=factors, increments=increments,
+                               final_strain=final_strain)

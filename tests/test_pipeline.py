@@ -3,16 +3,9 @@ import re
 import subprocess
 import sys
 
-TINY = '''
-[base.tow]
-semi_axes = [0.08e-3, 0.04e-3]
-[base.loading]
-increments = 4
-final_strain = 0.03
-[factors]
-aspect_ratio = [1.5, 2.0, 3.0]
-fiber_modulus = [230e9, 400e9]
-'''
+from tests.conftest import small_design
+
+TINY = small_design("aspect_ratio = [1.5, 2.0, 3.0]\nfiber_modulus = [230e9, 400e9]")
 
 
 def test_run_produces_every_artefact_and_reuses_them(tmp_path):

@@ -198,7 +198,7 @@ class Law:
             text = "law evaluated outside its validity range: " + "; ".join(msgs)
             if strict:
                 raise LawError(text)
-            warnings.warn(text, ValidityWarning, stacklevel=3)
+            warnings.warn(text, ValidityWarning, stacklevel=4)
 
     def _theta(self, n, factors):
         X = self.regressors.matrix(factors, n)
@@ -212,23 +212,21 @@ class Law:
 
     def stress(self, strain, strict=False, **factors):
         """Transverse pressure [Pa] (compression positive) at ``strain`` [1]."""
-        strain, shape = _flat(strain)
-        self._check(strain, factors, strict)
-        n = strain.size
-        if self.model == SPLINE:
-            return _spline_eval(self, strain, factors, derivative=False).reshape(shape)
-        th = self._theta(n, factors)
-        return MODELS[self.model].stress(strain, th, self._vf0(n, factors)).reshape(shape)
+        return self._evaluate(strain, factors, strict, derivative=False)
 
     def tangent(self, strain, strict=False, **factors):
         """dp/dε [Pa] at ``strain``."""
+        return self._evaluate(strain, factors, strict, derivative=True)
+
+    def _evaluate(self, strain, factors, strict, derivative):
         strain, shape = _flat(strain)
         self._check(strain, factors, strict)
-        n = strain.size
         if self.model == SPLINE:
-            return _spline_eval(self, strain, factors, derivative=True).reshape(shape)
-        th = self._theta(n, factors)
-        return MODELS[self.model].tangent(strain, th, self._vf0(n, factors)).reshape(shape)
+            return _spline_eval(self, strain, factors, derivative).reshape(shape)
+        n = strain.size
+        model = MODELS[self.model]
+        fn = model.tangent if derivative else model.stress
+        return fn(strain, self._theta(n, factors), self._vf0(n, factors)).reshape(shape)
 
     def width_ratio(self, strain):
         """W/W₀ predicted by the lateral law (linear in strain)."""

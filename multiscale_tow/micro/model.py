@@ -204,7 +204,7 @@ class Model:
         cache = self.__dict__.setdefault("_layout_cache", {})
         key = id(elems.i)
         hit = cache.get(key)
-        if hit is None or hit[0] is not elems.i:
+        if hit is None or hit[0] is not elems.i:   # hit[0] keeps the array alive
             dofs = np.stack([2 * elems.i, 2 * elems.i + 1, 2 * elems.j, 2 * elems.j + 1], 1)
             sv = np.concatenate([-np.ones_like(elems.sj), elems.sj], axis=1)
             hit = (elems.i, dofs, sv, sv[:, :, None] * sv[:, None, :])

@@ -34,6 +34,16 @@ class PlateProblem:
         self.on_top = x[:, 1] + d / 2 >= self.top0 - 1e-9 * d
         self.on_bottom = (np.zeros(model.n, bool) if model.quarter
                           else x[:, 1] - d / 2 <= self.bottom0 + 1e-9 * d)
+        squeezed = self.on_top & (self.on_bottom | model.on_y)
+        if squeezed.any():
+            from ..scene import SceneError
+            i = int(np.flatnonzero(squeezed)[0])
+            raise SceneError(
+                f"filament {i} at {tuple(x[i])} touches both plates (or the plate and its "
+                "mirror): the paper's kinematic plate contact cannot compress a single "
+                "filament, so a tow needs at least two filament layers across its "
+                f"thickness (tow.semi_axes b = {model.scene.tow.semi_axes[1]} m, "
+                f"d = {d} m)")
         self.fixed_sym = np.zeros(2 * model.n, bool)
         self.fixed_sym[0::2] = model.on_x
         self.fixed_sym[1::2] = model.on_y
@@ -125,10 +135,11 @@ class PlateProblem:
         return self.model.gradient(blocks)
 
     def _pattern_for(self, pairs, blocks):
-        key = (id(pairs), id(self.rods))
-        if getattr(self, "_pattern_key", None) != key:
+        # keyed on the list objects themselves (an id() could be reused after a free)
+        key = getattr(self, "_pattern_key", (None, None))
+        if key[0] is not pairs or key[1] is not self.rods:
             self._pattern = _Pattern([b[0] for b in blocks], 2 * self.model.n)
-            self._pattern_key = key
+            self._pattern_key = (pairs, self.rods)
         return self._pattern
 
     # -- history ------------------------------------------------------------------

@@ -98,7 +98,14 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 break
             step /= 2
         if failed and failed[0] == "failed":
-            records[n] = _record(model, prob, u, rep, iters, sub, cut, converged=False)
+            rec = _record(model, prob, u, rep, iters, sub, cut, converged=False)
+            # the state kept is the last converged sub-step, not this increment's strain:
+            # keep the diagnostics, blank the physics
+            for key in ("force", "bottom_force", "max_coating_stress", "max_coating_strain",
+                        "width", "thickness", "volume_fraction", "stress_xx", "stress_yy",
+                        "stress_xy", "energy", "symmetry_deviation"):
+                rec[key] = np.nan
+            records[n] = rec
             status, message = failed
             break
         records[n] = _record(model, prob, u, rep, iters, sub, cut, converged=True)

@@ -133,16 +133,9 @@ def test_non_converged_points_are_excluded_and_counted():
 
 def test_real_cube_from_a_sweep_gives_a_monotone_law_with_cv_errors(tmp_path):
     from multiscale_tow.sweep import Design, run
-    design = Design.from_toml_text('''
-[base.tow]
-semi_axes = [0.08e-3, 0.04e-3]
-[base.loading]
-increments = 5
-final_strain = 0.04
-[factors]
-aspect_ratio = [1.5, 2.0, 3.0]
-fiber_modulus = [230e9, 400e9]
-''')
+    from tests.conftest import small_design
+    design = Design.from_toml_text(small_design(
+        "aspect_ratio = [1.5, 2.0, 3.0]\nfiber_modulus = [230e9, 400e9]", 5, 0.04))
     cube = run(design, tmp_path / "c.nc", workers=2, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)

@@ -12,17 +12,9 @@ import xarray as xr
 from multiscale_tow import solve
 from multiscale_tow.sweep import Design, DesignError, SweepError, run
 
-SMALL = '''
-kind = "grid"
-[base.tow]
-semi_axes = [0.08e-3, 0.04e-3]
-[base.loading]
-increments = 4
-final_strain = 0.03
-[factors]
-aspect_ratio = [1.5, 2.0]
-coating_modulus = [1e9, 3e9]
-'''
+from tests.conftest import small_design
+
+SMALL = small_design("aspect_ratio = [1.5, 2.0]\ncoating_modulus = [1e9, 3e9]")
 
 
 def test_grid_gives_the_same_numbers_as_separate_micro_runs(tmp_path):
