@@ -29,6 +29,15 @@ def _micro(args):
         print(f"micro: warning: the tangent is not positive definite from strain "
               f"{ds.attrs['first_unstable_strain']:.4g}: an unstable equilibrium, the "
               "result depends on the algorithm", file=sys.stderr)
+    if args.sensitivity:
+        from .micro.solve import sensitivity
+        spread, runs = sensitivity(scene, ds, model=model)
+        ds.attrs["force_spread"] = spread
+        write_netcdf(ds, args.output)
+        verdict = ("reproducible" if spread < 0.01 else
+                   "NOT reproducible: the force depends on the algorithm")
+        print(f"micro: sensitivity: force spread {100 * spread:.3g} % over "
+              f"{', '.join(runs)}: {verdict}", file=sys.stderr)
     if args.plots:
         from .plots import micro_figures
         for p in micro_figures(ds, model, args.plots):
@@ -65,11 +74,13 @@ def _fit(args):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         law = fit(cube, model=args.model, target=args.target,
-                  exclude_unstable=args.exclude_unstable)
+                  exclude_unstable=args.exclude_unstable,
+                  include_irreproducible=args.include_irreproducible)
     law.to_json(args.output)
     ex = law.excluded
     print(f"fit: {ex['used']} of {ex['points']} points used ({ex['failed']} failed, "
-          f"{ex['not_converged']} not converged, {ex.get('unstable', 0)} with an indefinite "
+          f"{ex['not_converged']} not converged, {ex.get('irreproducible', 0)} not "
+          f"reproducible, {ex.get('unstable', 0)} with an indefinite "
           f"tangent{' excluded' if args.exclude_unstable else ' kept'}); "
           f"{len(law.held_out)} held out for the continuum check", file=sys.stderr)
     print(f"{'model':<12} {'CV rms rel. error':>18} {'CV max rel. error':>18}")
@@ -148,6 +159,10 @@ def build_parser():
                    help="netCDF file to write (default: micro.nc)")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="also write the paper's Figs. 4-6 as PNG files into DIR")
+    p.add_argument("--sensitivity", action="store_true",
+                   help="rerun with a 100x tighter tolerance, twice the increments and the "
+                        "other Newton method; store the force spread (attribute "
+                        "force_spread) and say whether the result is reproducible (< 1 %%)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_micro)
 
@@ -185,6 +200,8 @@ def build_parser():
                         "Love-Weber -stress_yy")
     p.add_argument("--exclude-unstable", action="store_true",
                    help="leave out points whose tangent was indefinite")
+    p.add_argument("--include-irreproducible", action="store_true",
+                   help="keep points whose sensitivity check found a force spread > 1 %%")
     p.add_argument("--plots", default=None, metavar="DIR", help="write fit plots into DIR")
     p.set_defaults(func=_fit)
 

@@ -22,7 +22,9 @@ fold is fitted without its points and predicts them. A point's error curve is
 ``max_relative_error`` are the RMS and the maximum over all held-out points and
 strains.
 
-Points that failed, or with any non-converged increment, are excluded and counted.
+Points that failed, or with any non-converged increment, are excluded and counted;
+so are points whose sensitivity check (design ``sensitivity = true``) found a force
+spread above 1 %, unless ``include_irreproducible=True``.
 Points whose tangent was indefinite at some increment are counted (``unstable``)
 and excluded with ``exclude_unstable=True``.
 """
@@ -68,7 +70,11 @@ class Data:
     provenance: dict = field(default_factory=dict)
 
 
-def prepare(cube, target="pressure", exclude_unstable=False) -> Data:
+SPREAD_LIMIT = 0.01   #: largest force spread of a point used in a fit
+
+
+def prepare(cube, target="pressure", exclude_unstable=False,
+            include_irreproducible=False) -> Data:
     """Flatten a cube into fit data: usable points only, with counts of the rest."""
     if "force" not in cube:
         raise LawError("the cube has no 'force' variable: is it a multiscale_tow sweep cube?")
@@ -88,6 +94,13 @@ def prepare(cube, target="pressure", exclude_unstable=False) -> Data:
     counts = {"points": int(n_points), "failed": int((status == 2).sum()),
               "not_run": int((status == 0).sum()),
               "not_converged": int(((status == 1) & ~(conv == 1).all(axis=1)).sum())}
+    if "force_spread" in stacked:
+        # not reproducible (force depends on the algorithm by more than 1 %): not a tow
+        # property, left out unless the user insists
+        bad = (stacked.force_spread.values > SPREAD_LIMIT) & ok
+        counts["irreproducible"] = int(bad.sum())
+        if not include_irreproducible:
+            ok &= ~bad
     if "first_unstable_strain" in stacked:
         unstable = np.isfinite(stacked.first_unstable_strain.values) & ok
         counts["unstable"] = int(unstable.sum())
@@ -432,12 +445,13 @@ def _folds(idx, seed=0, k=10):
 
 
 def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
+            include_irreproducible=False,
             hold_out=0.2, seed=0):
     """Fit every model; returns (laws by name, CV scores by name, data, train, held)."""
     for m in models:
         if m not in ALL_MODELS:
             raise LawError(f"unknown model {m!r}; choose one of {', '.join(ALL_MODELS)}")
-    data = prepare(cube, target, exclude_unstable)
+    data = prepare(cube, target, exclude_unstable, include_irreproducible)
     train, held = _split(len(data.p), seed, hold_out)
     reg = Regressors.from_factors(data.names, data.factors[train])
     scores, laws = {}, {}
@@ -461,11 +475,12 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
     return laws, scores, data, train, held
 
 
-def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.2, seed=0):
+def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.2, seed=0,
+        include_irreproducible=False):
     """The best law for a cube (lowest cross-validated RMS error) or the one named."""
     models = ALL_MODELS if model is None else (model,)
     laws, scores, data, train, held = fit_all(cube, models, target, exclude_unstable,
-                                              hold_out, seed)
+                                              include_irreproducible, hold_out, seed)
     best = model or min(scores, key=lambda m: (scores[m]["rms_relative_error"]
                                                if scores[m]["rms_relative_error"] is not None
                                                else np.inf))

@@ -21,7 +21,7 @@ from .newton import NewtonOptions, newton
 from .problem import PlateProblem
 from .result import make_dataset
 
-__all__ = ["solve", "IncrementRecord"]
+__all__ = ["solve", "sensitivity", "IncrementRecord"]
 
 
 class IncrementRecord(dict):
@@ -228,3 +228,40 @@ def _progress(total, progress):
     except ImportError:
         return None
     return tqdm(total=total + 1, desc="increments", unit="inc", leave=False)
+
+
+def sensitivity(scene: Scene, ds=None, *, model: Model | None = None,
+                tolerance_factor: float = 0.01, increments_factor: int = 2,
+                threshold: float = 0.01):
+    """Rerun a scene with a tighter tolerance and another increment count, and with the
+    other Newton method; report the spread of the force.
+
+    Returns ``(spread, runs)``: ``spread`` is the largest relative difference of the
+    force curve [1] between the runs (on the coarsest strain grid, by interpolation,
+    relative to the largest force); ``runs`` maps a label to each dataset. A spread
+    above ``threshold`` (1 %) means the result depends on the algorithm: it is not a
+    tow property.
+    """
+    model = model or build_model(scene)
+    ds = ds if ds is not None else solve(scene, model=model)
+    other = "minimise" if scene.solver.method == "newton" else "newton"
+    variants = {
+        "tighter tolerance": {"solver.tolerance": scene.solver.tolerance * tolerance_factor},
+        "more increments": {"loading.increments": scene.loading.increments * increments_factor},
+        f"method {other}": {"solver.method": other},
+    }
+    runs = {"base": ds}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for label, changes in variants.items():
+            runs[label] = solve(scene.replace(changes), model=model)
+    strain = ds.strain.values
+    ref = ds.force.values
+    scale = np.nanmax(np.abs(ref)) if np.isfinite(ref).any() else np.nan
+    spread = 0.0
+    for run in runs.values():
+        if run.attrs["status"] == "failed" or ds.attrs["status"] == "failed":
+            return np.inf, runs
+        f = np.interp(strain, run.strain.values, run.force.values)
+        spread = max(spread, float(np.nanmax(np.abs(f - ref)) / scale))
+    return spread, runs

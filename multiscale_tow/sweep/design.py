@@ -56,6 +56,7 @@ class Design:
     samples: int = 0
     seed: int = 0
     text: str = ""                           # the design as written (provenance)
+    sensitivity: bool = False                # rerun each point to measure its force spread
 
     # -- construction -------------------------------------------------------------
     @classmethod
@@ -73,7 +74,7 @@ class Design:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise DesignError(f"design is not valid TOML: {exc}") from None
-        known = {"kind", "base", "factors", "samples", "seed"}
+        known = {"kind", "base", "factors", "samples", "seed", "sensitivity"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise DesignError(f"unknown design key {unknown[0]!r}; allowed: {', '.join(sorted(known))}")
@@ -116,8 +117,11 @@ class Design:
                 raise DesignError(f"samples = {samples!r}: a {kind} design needs samples >= 1")
             if not isinstance(seed, int):
                 raise DesignError(f"seed = {seed!r} must be an integer")
+        sens = data.get("sensitivity", False)
+        if not isinstance(sens, bool):
+            raise DesignError(f"sensitivity = {sens!r} must be true or false")
         return cls(kind=kind, base=base_scene, factors=tuple(parsed), samples=int(samples),
-                   seed=int(seed), text=text)
+                   seed=int(seed), text=text, sensitivity=sens)
 
     @classmethod
     def default(cls) -> "Design":
@@ -139,7 +143,8 @@ class Design:
     @property
     def fingerprint(self) -> str:
         """Hash of what determines the results (factors, sampling, base scene)."""
-        key = repr((self.kind, self.factors, self.samples, self.seed, self.base.to_toml()))
+        key = repr((self.kind, self.factors, self.samples, self.seed, self.base.to_toml(),
+                    self.sensitivity))
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
     def unit_samples(self) -> np.ndarray:

@@ -56,6 +56,9 @@ def run_point(index: int, point: dict, design: Design):
         scene = design.scene(point)
         with _quiet_warnings():
             ds = solve(scene, progress=False)
+            if design.sensitivity and ds.attrs["status"] != "failed":
+                from ..micro.solve import sensitivity
+                ds.attrs["force_spread"] = sensitivity(scene, ds)[0]
         msg = "" if ds.attrs["status"] != "failed" else ds.attrs["message"]
         return index, ds, msg, time.perf_counter() - t0
     except Exception as exc:  # recorded per point, never lost in a log

@@ -70,6 +70,7 @@ def assemble(design, points, parts) -> xr.Dataset:
     wall = np.full(n, np.nan)
     rupture = np.full(n, np.nan)
     unstable = np.full(n, np.nan)
+    spread = np.full(n, np.nan)
     for i in range(n):
         path = part_path(parts, i)
         if not path.exists():
@@ -85,6 +86,7 @@ def assemble(design, points, parts) -> xr.Dataset:
                     arrays[name][i] = ds[name].values
                 rupture[i] = ds.attrs.get("coating_rupture_strain", np.nan)
                 unstable[i] = ds.attrs.get("first_unstable_strain", np.nan)
+                spread[i] = ds.attrs.get("force_spread", np.nan)
     if design.kind == "grid":
         dims = tuple(design.names)
         coords = {name: (name, np.asarray(levels, dtype=float), factor_attrs(name))
@@ -112,6 +114,9 @@ def assemble(design, points, parts) -> xr.Dataset:
         "units": "1", "long_name": "strain of first coating rupture (NaN: none)"})
     data["first_unstable_strain"] = (dims, unstable.reshape(shape), {
         "units": "1", "long_name": "first strain with an indefinite tangent (NaN: none)"})
+    data["force_spread"] = (dims, spread.reshape(shape), {
+        "units": "1", "long_name": "largest relative force difference between reruns with "
+        "a tighter tolerance, more increments and the other method (NaN: not checked)"})
     attrs = {
         "title": "multiscale_tow sweep: result cube of micro solves",
         "Conventions": "CF-1.8",

@@ -144,3 +144,14 @@ def test_real_cube_from_a_sweep_gives_a_monotone_law_with_cv_errors(tmp_path):
     cv = law.cross_validation
     assert np.isfinite(cv["rms_relative_error"]) and cv["max_relative_error"] >= cv["rms_relative_error"]
     assert len(law.held_out) == 1
+
+
+def test_irreproducible_points_are_left_out_unless_asked():
+    cube = synthetic_cube("toll")
+    spread = np.zeros(cube.status.shape)
+    spread[1, 2] = 0.05                      # this point's force depends on the algorithm
+    cube["force_spread"] = (cube.status.dims, spread)
+    law = fit(cube, model="toll")
+    assert law.excluded["irreproducible"] == 1 and law.excluded["used"] == 11
+    kept = fit(cube, model="toll", include_irreproducible=True)
+    assert kept.excluded["used"] == 12

@@ -45,3 +45,23 @@ def test_paper_reports_stability_and_coating_belt(paper):
     assert int(paper.negative_eigenvalues.max()) >= 0
     assert (paper.max_coating_stress.values[1:] > 0).all()
     assert (np.diff(paper.force.values) > 0).all()
+
+
+def test_sensitivity_check_of_the_paper_scene_is_reproducible(paper):
+    from multiscale_tow.micro.solve import sensitivity
+    spread, runs = sensitivity(Scene.paper(), paper)
+    assert spread < 0.01 and len(runs) == 4
+
+
+def test_literal_paper_model_is_reported_not_hidden():
+    # no stick stiffness: the lattice is a mechanism (README); the run must say so
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ds = solve(Scene.paper().replace({"contact.tangential_stiffness_ratio": 0.0,
+                                          "loading.increments": 10}))
+    unstable = (ds.stable.values == 0).any()
+    assert ds.attrs["status"] == "failed" or unstable
+    if ds.attrs["status"] == "failed":
+        assert "did not converge" in ds.attrs["message"]
+        assert np.isnan(ds.force.values[ds.converged.values == 0]).all()

@@ -149,3 +149,12 @@ def test_bad_designs_raise_clear_errors(text, words):
         Design.from_toml_text(text)
     for w in words:
         assert w in str(err.value)
+
+
+def test_sensitivity_design_records_the_force_spread(tmp_path):
+    text = "sensitivity = true\n" + SMALL
+    cube = run(Design.from_toml_text(text), tmp_path / "s.nc", workers=2, progress=False)
+    spread = cube.force_spread.values
+    assert np.isfinite(spread).all() and (spread < 0.01).all()
+    plain = run(Design.from_toml_text(SMALL), tmp_path / "p.nc", workers=2, progress=False)
+    assert np.isnan(plain.force_spread.values).all()
