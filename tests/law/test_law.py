@@ -155,3 +155,16 @@ def test_irreproducible_points_are_left_out_unless_asked():
     assert law.excluded["irreproducible"] == 1 and law.excluded["used"] == 11
     kept = fit(cube, model="toll", include_irreproducible=True)
     assert kept.excluded["used"] == 12
+
+
+def test_the_shipped_reference_cube_gives_a_monotone_toll_law():
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "data" / "reference_cube.nc"
+    cube = xr.open_dataset(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit(cube)
+    assert law.monotone and law.excluded["used"] == 36 and len(law.held_out) == 7
+    scores = law.cross_validation["all_models"]
+    best = min(v["rms_relative_error"] for v in scores.values() if v["rms_relative_error"])
+    assert law.cross_validation["rms_relative_error"] == best < 0.1
