@@ -85,13 +85,16 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000):
         if len(pairs):
             r = x[pairs[:, 1]] - x[pairs[:, 0]]
             s = np.linalg.norm(r, axis=1)
+            if grow == 1.0 and s.min() >= d:
+                return x                      # every pair at least d apart: done
             s = np.where(s > 0, s, 1e-3 * d)
             push = 0.5 * (dia - s)[:, None] * r / s[:, None] * 1.02
-            np.add.at(x, pairs[:, 0], -push)
-            np.add.at(x, pairs[:, 1], push)
-        x = _project_into(x, ax, by, d, quarter)
-        if grow == 1.0 and (len(pairs) == 0 or _min_distance(x) >= d):
+            for k in range(2):
+                x[:, k] += (np.bincount(pairs[:, 1], push[:, k], minlength=len(x))
+                            - np.bincount(pairs[:, 0], push[:, k], minlength=len(x)))
+        elif grow == 1.0:
             return x
+        x = _project_into(x, ax, by, d, quarter)
     raise SceneError(f"tow.volume_fraction = {volume_fraction}: the random packer found no "
                      f"overlap-free arrangement of {n} filaments in {max_sweeps} sweeps; "
                      "lower the volume fraction")
