@@ -118,7 +118,8 @@ def write_lsdyna(law, path, at_list, units="mm-s-tonne", strain_max=None, points
         strain, p = table(law, at, strain_max, points)
         lcid = first_id + 1 + k
         ids.append(lcid)
-        title = "tow compression " + ", ".join(f"{a}={v:g}" for a, v in at.items())
+        # no commas: LS-DYNA reads a card line with a comma as free format
+        title = "tow compression " + " ".join(f"{a}={v:g}" for a, v in at.items())
         curves += _curve(lcid, title, strain, p * scale)
     ref = ids[0]
     if len(at_list) > 1:

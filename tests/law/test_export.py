@@ -79,3 +79,20 @@ def test_abaqus_round_trip(law, tmp_path, units):
     vf0 = law._vf0(1, AT)[0]
     p_uel = th[0] * vf0 ** th[1] * ((1 - strain) ** (-th[1]) - 1)
     np.testing.assert_allclose(p_uel, truth, rtol=1e-10)
+
+
+def test_lsdyna_deck_is_read_by_an_independent_parser(law, tmp_path):
+    dyna = pytest.importorskip("ansys.dyna.core")
+    ats = [dict(AT, aspect_ratio=v) for v in (2.0, 8.0)]
+    path = write_lsdyna(law, tmp_path / "law.k", ats, units="mm-s-tonne", points=11,
+                        vary="aspect_ratio")[0]
+    deck = dyna.Deck()
+    deck.loads(path.read_text())
+    kws = list(deck.all_keywords)
+    kinds = [type(k).__name__ for k in kws]
+    assert kinds == ["DefineTable2D", "DefineCurve", "DefineCurve", "MatLowDensityFoam"]
+    for kw, at in zip(kws[1:3], ats):
+        strain, truth = table(law, at, points=11)
+        np.testing.assert_allclose(kw.curves["a1"].values, strain, atol=1e-15)
+        np.testing.assert_allclose(kw.curves["o1"].values, truth * 1e-6, rtol=1e-11)
+    assert int(kws[0].tbid) == 1000 and int(kws[-1].lcid) == 1000
