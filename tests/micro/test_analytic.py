@@ -79,3 +79,17 @@ def test_rod_force_on_filaments_through_the_assembly():
     # internal force on filament 0 = -g: pulled towards filament 1 by E_r h ε
     assert -g[0, 0] == pytest.approx(3e9 * 10e-6 * eps)
     assert g[0] + g[1] == pytest.approx(np.zeros(2))
+
+
+def test_transverse_modulus_sets_the_contact_stiffness(write_csv):
+    import math
+    from multiscale_tow import Scene
+    path = write_csv([(0.0, 0.0), (0.0, D)])
+    axial = column_scene(path, 2)
+    trans = column_scene(path, 2, **{"fiber.transverse_modulus": 15e9,
+                                      "fiber.transverse_poisson_ratio": 0.3})
+    assert trans.contact_stiffness == pytest.approx(math.pi * 15e9 / (8 * (1 - 0.09)))
+    assert axial.contact_stiffness == pytest.approx(math.pi * 400e9 / (8 * (1 - 0.04)))
+    f_a, f_t = solve(axial).force.values[-1], solve(trans).force.values[-1]
+    assert f_t / f_a == pytest.approx(trans.contact_stiffness / axial.contact_stiffness,
+                                      rel=1e-6)

@@ -35,3 +35,11 @@ def test_broken_rods_are_removed_and_the_run_goes_on():
     assert rods[-1] < rods[0] and (np.diff(rods) <= 0).all()
     # the remaining rods all stay below the strength
     assert (ds.max_coating_stress.values <= strength * (1 + 1e-9)).all()
+
+
+def test_stop_at_coating_stress_records_why():
+    free = solve(Scene.paper().replace(SMALL))
+    limit = float(free.max_coating_stress[12])
+    ds = solve(Scene.paper().replace(dict(SMALL, **{"loading.stop_at_coating_stress": limit})))
+    assert ds.attrs["status"] == "stopped" and "stop_at_coating_stress" in ds.attrs["message"]
+    assert int(ds.converged.sum()) == 13
