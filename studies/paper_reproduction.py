@@ -40,17 +40,27 @@ print(micro_figures(ds, model, OUT))
 # %% [markdown]
 # ## The instability story
 #
-# The paper's lattice of frictionless discs is a mechanism: without the stick
+# The paper's lattice of frictionless discs is a mechanism. Without the stick
 # stiffness of the reference contacts (`contact.tangential_stiffness_ratio = 0`)
-# the solver stops (it does not converge past a fraction of a percent), while the
-# default (0.1 k) converges with a positive definite tangent. Friction-like stick
-# stiffness, packing and symmetry are compared on the same axes.
+# Newton's method stops within the first half percent; energy descent (the peer's
+# method) follows the buckled path of the quarter model (rows slide by up to ~0.45 d,
+# the x = 0 column held by the symmetry plane carries the load) reproducibly in
+# increments and tolerance, but the full tow collapses: that force measures the
+# symmetry constraint, not the tow. The default (0.1 k) converges everywhere with a
+# positive definite tangent. Stick stiffness, packing and symmetry compared:
 
 # %%
 variants = {
     "default (stick 0.1 k), quarter": {},
     "stick 0.01 k": {"contact.tangential_stiffness_ratio": 0.01},
-    "literal paper (no stick)": {"contact.tangential_stiffness_ratio": 0.0},
+    "literal paper (no stick), Newton": {"contact.tangential_stiffness_ratio": 0.0},
+    "literal paper, energy descent": {"contact.tangential_stiffness_ratio": 0.0,
+                                      "solver.method": "minimise",
+                                      "solver.max_iterations": 100},
+    "literal paper, energy descent, full": {"contact.tangential_stiffness_ratio": 0.0,
+                                            "solver.method": "minimise",
+                                            "solver.max_iterations": 100,
+                                            "tow.symmetry": "full"},
     "full tow": {"tow.symmetry": "full"},
     "hexagonal packing": {"tow.packing": "hexagonal"},
     "random Vf 0.6 (full)": {"tow.packing": "random", "tow.symmetry": "full"},
@@ -74,3 +84,20 @@ ax.legend(fontsize=7)
 ax.grid(alpha=0.3)
 fig.tight_layout()
 fig.savefig(OUT / "variants.png", dpi=150)
+
+# %% [markdown]
+# ## The literal paper model in the quarter: what the buckled path looks like
+
+# %%
+literal = paper.replace({"contact.tangential_stiffness_ratio": 0.0,
+                         "solver.method": "minimise", "solver.max_iterations": 100,
+                         "output.fields": ["force", "coating", "positions"]})
+lm = build_model(literal)
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", RuntimeWarning)
+    lit = mt.solve(literal, model=lm)
+print(lit.attrs["status"], "-", lit.attrs["message"])
+if lit.attrs["status"] == "completed":
+    dx = np.abs(lit.x.values[-1] - lit.x_reference.values) / lm.d
+    print(f"largest sideways slide {dx.max():.2f} d, median {np.median(dx):.3f} d")
+print(micro_figures(lit, lm, OUT / "literal"))
