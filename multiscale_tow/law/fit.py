@@ -316,16 +316,16 @@ def _flat(strain):
 
 
 def _spline_eval(law, strain, factors, derivative):
-    knots = law.knots
-    X = law.regressors.matrix(factors, 1) if not law.regressors.names else None
+    """PCHIP through exp(log p at the knots), one curve per distinct factor set."""
+    logp = law.regressors.matrix(factors, strain.size) @ law.coefficients.T   # (n, K)
+    rows, inv = np.unique(logp, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    knots = np.concatenate([[0.0], law.knots])
     out = np.empty(strain.size)
-    fac = {k: np.broadcast_to(np.asarray(v, float), strain.shape) for k, v in factors.items()}
-    for i in range(strain.size):
-        row = law.regressors.matrix({k: v[i] for k, v in fac.items()}, 1) if X is None else X
-        logp = (row @ law.coefficients.T)[0]
-        curve = PchipInterpolator(np.concatenate([[0.0], knots]),
-                                  np.concatenate([[0.0], np.exp(logp)]), extrapolate=True)
-        out[i] = curve(strain[i], nu=1 if derivative else 0)
+    for r, lp in enumerate(rows):
+        curve = PchipInterpolator(knots, np.concatenate([[0.0], np.exp(lp)]))
+        sel = inv == r
+        out[sel] = curve(strain[sel], nu=int(derivative))
     return out
 
 

@@ -45,7 +45,7 @@ computed so far is kept.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -75,7 +75,6 @@ class StepReport:
     message: str = ""
     negative_eigenvalues: int = -1   # −1: not computed
     energy: float = np.nan
-    shifts: list = field(default_factory=list)
 
 
 def _factor(mat):

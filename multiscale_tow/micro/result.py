@@ -39,7 +39,6 @@ VARIABLES = {
     "symmetry_deviation": ("m", "largest departure from mirror symmetry (full model)", float),
     "coating_rods": ("1", "intact coating rods in the model", np.int32),
 }
-_INT_FILL = {np.int8: -1, np.int32: -1}
 
 
 def make_dataset(scene, model, strains, records, positions, *, status, message,

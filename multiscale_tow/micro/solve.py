@@ -21,11 +21,7 @@ from .newton import NewtonOptions, newton
 from .problem import PlateProblem
 from .result import make_dataset
 
-__all__ = ["solve", "sensitivity", "IncrementRecord"]
-
-
-class IncrementRecord(dict):
-    """The outputs of one converged (or failed) increment, by variable name."""
+__all__ = ["solve", "sensitivity"]
 
 
 def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = None):
@@ -131,7 +127,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     d = model.d
     pairs = prob.pairs(x)
     g = prob.gradient(u).reshape(-1, 2)
-    rec = IncrementRecord()
+    rec = {}                      # the outputs of the increment, by variable name
     share = 4.0 if model.quarter else 1.0     # modelled share of the full tow
     rec["force"] = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
     rec["bottom_force"] = (float(g[prob.on_bottom, 1].sum()) if not model.quarter
