@@ -122,7 +122,7 @@ def law_figures(law, cube, outdir) -> list[Path]:
     xs = np.arange(len(names))
     ax.bar(xs - 0.2, [100 * (v if v is not None else np.nan) for v in rms], 0.4, label="RMS")
     ax.bar(xs + 0.2, [100 * (v if v is not None else np.nan) for v in mx], 0.4, label="max")
-    ax.set_xticks(xs, [n + (" (diverged)" if r is None else "") for n, r in zip(names, rms)])
+    ax.set_xticks(xs, [n + ("\n(diverged)" if r is None else "") for n, r in zip(names, rms)])
     ax.set_ylabel("cross-validated error [%]")
     ax.set_title("held-out error per model")
     ax.legend()
