@@ -105,7 +105,12 @@ def inertia(mat):
 
 
 def newton(problem, u, opts: NewtonOptions) -> StepReport:
-    """Minimise the problem's energy from ``u`` (modified in place) at the current load."""
+    """Solve the current load step from ``u`` (modified in place).
+
+    ``method = "minimise"`` descends the energy; ``"newton"`` drives the residual to
+    zero (any equilibrium). Returns a ``StepReport``; ``converged`` is never set
+    without the residual test passing.
+    """
     k = problem.stiffness_scale
     shift = opts.shift0
     need_energy = opts.method == "minimise"
