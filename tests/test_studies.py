@@ -13,6 +13,7 @@ STUDIES = Path(__file__).resolve().parents[1] / "studies"
     ("paper_reproduction", ["fig4_cross_section.png", "fig5_force.png", "variants.png"]),
     ("design_sweep", ["factors.png"]),
     ("law_and_check", ["fit_curves.png", "fit_cv.png", "law.k"]),
+    ("performance", ["scaling.png"]),
 ])
 def test_study_runs_in_reduced_setting(tmp_path, name, figures):
     env = dict(os.environ, STUDY_REDUCED="1", STUDY_OUT=str(tmp_path))
