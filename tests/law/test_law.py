@@ -168,3 +168,26 @@ def test_the_shipped_reference_cube_gives_a_monotone_toll_law():
     scores = law.cross_validation["all_models"]
     best = min(v["rms_relative_error"] for v in scores.values() if v["rms_relative_error"])
     assert law.cross_validation["rms_relative_error"] == best < 0.1
+
+
+def test_fit_reads_a_latin_hypercube_cube(tmp_path):
+    from multiscale_tow.sweep import Design, run
+    design = Design.from_toml_text('''
+kind = "latin_hypercube"
+samples = 6
+seed = 3
+[base.tow]
+semi_axes = [0.1e-3, 0.04e-3]
+[base.loading]
+increments = 4
+[factors]
+fiber_modulus = { min = 230e9, max = 600e9, log = true }
+''')
+    cube = run(design, tmp_path / "lhs.nc", workers=2, progress=False, log=lambda m: None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit(cube, model="power")
+    assert law.regressors.names == ("fiber_modulus",) and law.excluded["used"] == 6
+    # the same tow with a stiffer fibre is stiffer (a power law in the modulus)
+    lo, hi = law.validity["fiber_modulus"]["min"], law.validity["fiber_modulus"]["max"]
+    assert law.stress(0.03, fiber_modulus=hi) > law.stress(0.03, fiber_modulus=lo)
