@@ -126,7 +126,9 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     x = u.reshape(-1, 2)
     d = model.d
     pairs = prob.pairs(x)
-    g = prob.gradient(u).reshape(-1, 2)
+    # one pass for the energy and the gradient (the reactions)
+    energy, blocks = model.element_terms(x, pairs, prob.rods, tangent=False)
+    g = model.gradient(blocks).reshape(-1, 2)
     rec = {}                      # the outputs of the increment, by variable name
     share = 4.0 if model.quarter else 1.0     # modelled share of the full tow
     rec["force"] = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
@@ -155,7 +157,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     else:
         rec["max_coating_strain"] = rec["max_coating_stress"] = np.nan
     rec["coating_rods"] = int(prob.rods.size)
-    rec["energy"] = share * model.energy(x, pairs, prob.rods)
+    rec["energy"] = share * energy
     rec["converged"] = int(converged)
     rec["newton_iterations"] = int(iters)
     rec["residual"] = float(rep.residual)
