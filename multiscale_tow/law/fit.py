@@ -4,7 +4,14 @@ What is fitted (``target``):
 
 * ``"pressure"`` (default): the plate force per metre over the initial tow width,
   p = F / W₀ [Pa], the quantity a forming code's tow-compression curve needs;
-* ``"stress"``: the homogenised (Love–Weber) stress −σ_yy of the micro output [Pa].
+* ``"stress"``: the homogenised (Love–Weber) stress −σ_yy of the micro output [Pa];
+* ``"core"``: the Love–Weber stress −σ_yy of the tow's core strip (``core_stress_yy``:
+  the central quarter of the width, through the thickness), a material-level stress
+  at the local strain ≈ the nominal strain. This is the law the meso model uses as its
+  material (``multiscale-tow check``): the plate force it predicts is then not fitted.
+  With this target the law also records ``lateral["lateral_ratio"]``, the least-squares
+  σxx/σyy of the core, and the meso model's stated assumptions on the shear and
+  lateral stiffness (``lateral["shear_ratio"]``, ``lateral["lateral_stiffness_ratio"]``).
 
 Parameters depend on the design factors through a log-linear regression,
 ``log θ_k = c_k0 + Σ_j c_kj g_j(f_j)``, with ``g_j = log f_j`` for positive factors
@@ -68,8 +75,11 @@ class Data:
     width_ratio: np.ndarray       # (P, S) W / W0
     counts: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    lateral_p: np.ndarray | None = None   # (P, S) core −σxx [Pa] (target "core")
 
 
+TARGETS = ("pressure", "stress", "core")
+MESO_SHEAR_RATIO = 0.1   #: stated shear stiffness C66/C22 of the meso material
 SPREAD_LIMIT = 0.01   #: largest force spread of a point used in a fit
 
 
@@ -78,8 +88,11 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     """Flatten a cube into fit data: usable points only, with counts of the rest."""
     if "force" not in cube:
         raise LawError("the cube has no 'force' variable: is it a multiscale_tow sweep cube?")
-    if target not in ("pressure", "stress"):
-        raise LawError(f"target = {target!r}; choose 'pressure' or 'stress'")
+    if target not in TARGETS:
+        raise LawError(f"target = {target!r}; choose one of {', '.join(TARGETS)}")
+    if target == "core" and "core_stress_yy" not in cube:
+        raise LawError("target = 'core' needs the variable 'core_stress_yy', which this cube "
+                       "does not have (it was made by an older multiscale_tow): rerun the sweep")
     dims = [d for d in cube.force.dims if d != "strain"]
     stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
     if "sample" in dims:
@@ -112,16 +125,21 @@ def prepare(cube, target="pressure", exclude_unstable=False,
                        "not converge (or were unstable, with exclude_unstable=True)")
     factors = np.stack([stacked[n].values for n in names], axis=1) if names else np.zeros((n_points, 0))
     width = stacked.width.transpose("point", "strain").values
+    lateral = None
     if target == "pressure":
         p = force / width[:, :1]
-    else:
+    elif target == "stress":
         p = -stacked.stress_yy.transpose("point", "strain").values
+    else:
+        p = -stacked.core_stress_yy.transpose("point", "strain").values
+        lateral = -stacked.core_stress_xx.transpose("point", "strain").values[ok]
     vf0 = stacked.volume_fraction.transpose("point", "strain").values[:, 0]
     prov = {k: cube.attrs.get(k, "") for k in ("source", "history", "design_fingerprint",
                                                "design")}
     return Data(names=list(names), factors=factors[ok].astype(float),
                 strain=cube.strain.values.astype(float), p=p[ok], vf0=vf0[ok],
-                width_ratio=width[ok] / width[ok][:, :1], counts=counts, provenance=prov)
+                width_ratio=width[ok] / width[ok][:, :1], counts=counts, provenance=prov,
+                lateral_p=lateral)
 
 
 # -- regression of parameters on factors ---------------------------------------------
@@ -502,6 +520,18 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
     law.lateral = {"model": "linear", "width_strain_per_strain": c,
                    "std_over_points": float(per.std()),
                    "definition": "W/W0 - 1 = width_strain_per_strain * strain"}
+    if data.lateral_p is not None:
+        # σxx = λ σyy in the core (nearly uniaxial strain there), least squares
+        lam = float(np.sum(data.lateral_p * data.p) / max(np.sum(data.p * data.p), 1e-300))
+        law.lateral.update(
+            lateral_ratio=lam,
+            lateral_ratio_definition="core sigma_xx / sigma_yy, least squares over points "
+                                     "and strains (the meso model's C12/C22)",
+            lateral_stiffness_ratio=1.0, shear_ratio=MESO_SHEAR_RATIO,
+            meso_assumptions="C11/C22 = 1 (filaments touch sideways as they do "
+                             "through the thickness), C66/C22 = shear_ratio: not measured "
+                             "by plate compression; multiscale-tow check --shear-ratio "
+                             "overrides it")
     law.monotone = check_monotone(law, data, train)
     return law
 

@@ -238,20 +238,37 @@ class Model:
         return energy, g, trip
 
     # -- homogenised output ------------------------------------------------------
-    def virial(self, x, pairs, rods):
-        """Σ (dE/dr) ⊗ r over all interactions [N]: (xx, yy, xy sym.); tension positive."""
+    def virial(self, x, pairs, rods, window=None):
+        """Σ (dE/dr) ⊗ r over all interactions [N]: (xx, yy, xy sym.); tension positive.
+
+        ``window`` (one weight per modelled filament) restricts the sum to a region:
+        each end of an interaction carries half of it, weighted by its filament's
+        window value (a per-particle Love-Weber sum).
+        """
         out = np.zeros(3)
         for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
             if elems.size:
                 r, s, _, dphi, _ = terms(elems, x)[:5]
-                f = (elems.w * dphi / np.maximum(s, 1e-12 * self.d))[:, None] * r
+                f = (self._weights(elems, window) * dphi / np.maximum(s, 1e-12 * self.d)
+                     )[:, None] * r
                 out += _dyad(f, r)
         if self.k_t > 0 and self.bonded.size:
             bp = self.bonded
             n, slip = self.stick_terms(bp, x)
             r = bp.sj * x[bp.j] - x[bp.i]
-            out += _dyad((bp.w * self.k_t * slip)[:, None] * n, r)
+            out += _dyad((self._weights(bp, window) * self.k_t * slip)[:, None] * n, r)
         return out
+
+    def _weights(self, elems, window):
+        if window is None:
+            return elems.w
+        own = 0.5 / self.mult[elems.i]          # the modelled end's half
+        return own * window[elems.i] + (elems.w - own) * window[elems.j]
+
+    def core_window(self, x_half_width):
+        """Tent weights 1 − |x − x_c|/h (h = ``x_half_width``) about the tow's centre line."""
+        xc = 0.0 if self.quarter else 0.5 * (self.X[:, 0].max() + self.X[:, 0].min())
+        return np.maximum(0.0, 1.0 - np.abs(self.X[:, 0] - xc) / x_half_width)
 
 
 def _dyad(f, r):

@@ -31,6 +31,10 @@ VARIABLES = {
     "stress_xx": ("Pa", "tow-averaged (Love-Weber) stress, xx, tension positive", float),
     "stress_yy": ("Pa", "tow-averaged (Love-Weber) stress, yy, tension positive", float),
     "stress_xy": ("Pa", "tow-averaged (Love-Weber) stress, xy", float),
+    "core_stress_xx": ("Pa", "Love-Weber stress of the core strip (central quarter of the "
+                       "width, whole thickness, tent-weighted), xx, tension positive", float),
+    "core_stress_yy": ("Pa", "Love-Weber stress of the core strip, yy, tension positive: "
+                       "the material-level stress the meso law is fitted to", float),
     "energy": ("J/m", "stored elastic energy per metre of tow length, full tow", float),
     "stable": ("1", "tangent positive definite on the free dofs (1), not (0), unknown (-1)",
                np.int8),

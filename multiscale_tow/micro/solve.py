@@ -99,7 +99,8 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             # keep the diagnostics, blank the physics
             for key in ("force", "bottom_force", "max_coating_stress", "max_coating_strain",
                         "width", "thickness", "volume_fraction", "stress_xx", "stress_yy",
-                        "stress_xy", "energy", "symmetry_deviation"):
+                        "stress_xy", "core_stress_xx", "core_stress_yy", "energy",
+                        "symmetry_deviation"):
                 rec[key] = np.nan
             records[n] = rec
             status, message = failed
@@ -150,6 +151,20 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
     vir = model.virial(x, pairs, prob.rods) * share
     rec["stress_xx"], rec["stress_yy"], rec["stress_xy"] = vir / area
+    # the core: a tent window over the central strip, through the whole thickness;
+    # its plate contacts are included (contact point at the plate)
+    h = core_half_width(model)
+    win = model.core_window(h)
+    core = model.virial(x, pairs, prob.rods, window=win)
+    top = prob.on_top
+    core[1] += float(np.sum(win[top] * g[top, 1] * (prob.top - x[top, 1])))
+    if model.quarter:
+        core_area = 0.5 * h * prob.top
+    else:
+        core[1] -= float(np.sum(win[prob.on_bottom] * g[prob.on_bottom, 1]
+                                * (x[prob.on_bottom, 1] - prob.bottom)))
+        core_area = h * (prob.top - prob.bottom)
+    rec["core_stress_xx"], rec["core_stress_yy"] = core[0] / core_area, core[1] / core_area
     if prob.rods.size:
         eps = model.rod_terms(prob.rods, x)[5]
         rec["max_coating_strain"] = float(eps.max())
@@ -167,6 +182,13 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     rec["stable"] = int(rep.negative_eigenvalues == 0) if rep.negative_eigenvalues >= 0 else -1
     rec["symmetry_deviation"] = _asymmetry(model, x)
     return rec
+
+
+def core_half_width(model):
+    """Half-width [m] of the core strip: a quarter of the tow's reference half-width."""
+    X = model.X[:, 0]
+    half = X.max() + model.d / 2 if model.quarter else 0.5 * (X.max() - X.min()) + model.d / 2
+    return max(0.25 * half, model.d)
 
 
 def _asymmetry(model, x):

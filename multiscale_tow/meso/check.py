@@ -1,0 +1,228 @@
+"""The continuum check: the meso model, with the fitted law as its material, against
+micro results at design points the law was not fitted on.
+
+What is compared: the law is fitted to the core stress of the micro tow
+(``target = "core"``: the stress in the central strip at the nominal strain, a
+material-level quantity); the check compares the **plate force** of the whole tow
+(its outline, its flat top and its shoulders, the load spreading in it), which the
+fit never saw. Errors per point: ``max_relative_force_error`` =
+max_ε |F_meso − F_micro| / max_ε F_micro (the law's cross-validation uses the same
+definition for its pressure), ``relative_l2_force_error`` = ‖F_meso − F_micro‖₂ /
+‖F_micro‖₂, ``width_error`` = max_ε |W_meso − W_micro| / W_micro(0).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import time
+import warnings
+
+import numpy as np
+import xarray as xr
+
+from ..law.fit import Law, LawError, ValidityWarning
+from ..micro.model import build_model
+from ..scene import Scene
+from ..sweep.design import apply_factors
+from .material import Material
+from .mesh import polygon_mesh, quarter_outline
+from .solve import compress
+
+__all__ = ["check", "select_points", "material_from_law", "meso_for_scene", "CheckError"]
+
+
+class CheckError(ValueError):
+    """A law and cube that cannot be checked against each other."""
+
+
+def material_from_law(law: Law, factors: dict, *, shear_ratio=None,
+                      lateral_stiffness_ratio=None, lateral_ratio=None, floor_strain=None):
+    """The meso material of ``law`` at one design point (``factors`` by name)."""
+    lat = law.lateral or {}
+    g = lat.get("shear_ratio", 0.1) if shear_ratio is None else shear_ratio
+    c11 = lat.get("lateral_stiffness_ratio", 1.0) if lateral_stiffness_ratio is None \
+        else lateral_stiffness_ratio
+    lam = lat.get("lateral_ratio", 0.0) if lateral_ratio is None else lateral_ratio
+    lam = float(np.clip(lam, -0.95 * np.sqrt(c11), 0.95 * np.sqrt(c11)))
+    f = {k: float(v) for k, v in factors.items()}
+    smax = law.validity["strain"]["max"]
+    floor = 1e-3 * smax if floor_strain is None else floor_strain
+
+    def pressure(e):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ValidityWarning)
+            return law.stress(np.asarray(e, float), **f)
+
+    def tangent(e):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ValidityWarning)
+            return law.tangent(np.asarray(e, float), **f)
+
+    return Material(pressure, tangent, lateral_stiffness_ratio=float(c11),
+                    lateral_ratio=lam, shear_ratio=float(g), floor_strain=floor,
+                    description={"kind": "law", "model": law.model, "factors": f})
+
+
+def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thickness=8):
+    """Build the quarter outline of ``scene``'s filaments, mesh it and compress it."""
+    model = build_model(scene)
+    X = model.X
+    centre = (0.0, 0.0) if model.quarter else (
+        0.5 * (X[:, 0].max() + X[:, 0].min()), 0.5 * (X[:, 1].max() + X[:, 1].min()))
+    poly = quarter_outline(X, scene.tow.fiber_diameter, centre)
+    top = float(poly[:, 1].max())
+    mesh = polygon_mesh(poly, top / cells_per_thickness)
+    return compress(mesh, material, strains, top=top)
+
+
+def select_points(law: Law, cube, points="held-out"):
+    """Indices (into the stacked cube) and factor dicts of the points to check."""
+    stacked, names = _stack(cube)
+    factors = np.stack([stacked[n].values.astype(float) for n in names], axis=1) \
+        if names else np.zeros((stacked.sizes["point"], 0))
+    status = stacked.status.values if "status" in stacked else np.ones(len(factors))
+    usable = np.flatnonzero(status == 1)
+    held = []
+    for pt in law.held_out:
+        if set(pt) != set(names):
+            raise CheckError(f"the law's held-out points have factors {sorted(pt)}, the cube "
+                             f"{sorted(names)}: not the cube the law was fitted on")
+        v = np.array([pt[n] for n in names])
+        hit = np.flatnonzero(np.all(np.isclose(factors, v, rtol=1e-9, atol=0), axis=1))
+        if hit.size == 0:
+            raise CheckError(f"held-out point {pt} is not in the cube: not the cube the law "
+                             "was fitted on")
+        held.append(int(hit[0]))
+    if points == "held-out":
+        chosen = held
+    elif points == "all":
+        chosen = list(usable)
+    else:
+        try:
+            k = int(points)
+        except (TypeError, ValueError):
+            raise CheckError(f"--points {points!r}: give 'held-out', 'all' or a number K") from None
+        if k < 1:
+            raise CheckError(f"--points {k}: K must be at least 1")
+        chosen = held[:k]
+    chosen = [i for i in chosen if i in set(usable)]
+    if not chosen:
+        raise CheckError("no usable design point to check (the law holds out none, or they "
+                         "failed in the sweep): use --points all")
+    return stacked, names, [(i, {n: float(factors[i, j]) for j, n in enumerate(names)})
+                            for i in chosen], set(held)
+
+
+def _stack(cube):
+    dims = [d for d in cube.force.dims if d != "strain"]
+    stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
+    if "sample" in dims:
+        names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
+    else:
+        names = dims
+    return stacked, names
+
+
+def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_ratio=None,
+          lateral_stiffness_ratio=None, progress=None) -> xr.Dataset:
+    """Meso vs micro at the chosen design points; a dataset with per-point errors.
+
+    ``points``: ``"held-out"`` (the points the law records as never fitted), ``"all"``,
+    or an integer K (the first K held-out points).
+    """
+    if law.target != "core":
+        raise CheckError(
+            f"the law was fitted to target {law.target!r}, a tow-level quantity; the meso "
+            "model needs a material law: fit it with target 'core' "
+            "(multiscale-tow fit CUBE.nc --target core)")
+    if "base_scene" not in cube.attrs:
+        raise CheckError("the cube has no 'base_scene' attribute: is it a multiscale_tow "
+                         "sweep cube?")
+    base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
+    stacked, names, chosen, held = select_points(law, cube, points)
+    strains = cube.strain.values.astype(float)
+    n, m = len(chosen), strains.size
+    F_mi, F_me = np.full((n, m), np.nan), np.full((n, m), np.nan)
+    W_mi, W_me, C_me = (np.full((n, m), np.nan) for _ in range(3))
+    conv = np.zeros((n, m), np.int8)
+    wall, cells, status = np.zeros(n), np.zeros(n, np.int32), []
+    for k, (i, f) in enumerate(chosen):
+        t0 = time.perf_counter()
+        scene = apply_factors(base, f)
+        mat = material_from_law(law, f, shear_ratio=shear_ratio,
+                                lateral_stiffness_ratio=lateral_stiffness_ratio)
+        ds = meso_for_scene(scene, mat, strains, cells_per_thickness=cells_per_thickness)
+        micro = stacked.isel(point=i)
+        F_mi[k] = micro.force.values
+        W_mi[k] = micro.width.values
+        F_me[k], W_me[k], C_me[k] = ds.force.values, ds.width.values, ds.contact_width.values
+        conv[k] = ds.converged.values
+        cells[k] = ds.attrs["cells"]
+        status.append(ds.attrs["message"])
+        wall[k] = time.perf_counter() - t0
+        if progress is not None:
+            progress(k + 1, n)
+    dF = np.abs(F_me - F_mi)
+    peak = np.nanmax(np.abs(F_mi), axis=1)
+    max_err = np.nanmax(dF, axis=1) / peak
+    l2 = np.sqrt(np.nansum(dF ** 2, axis=1) / np.nansum(F_mi ** 2, axis=1))
+    w_err = np.nanmax(np.abs(W_me - W_mi), axis=1) / W_mi[:, 0]
+    max_err[~(conv == 1).all(axis=1)] = np.nan      # a failed meso run has no error
+    pc = {"point": ("point", np.arange(n))}
+    for j, name in enumerate(names):
+        pc[name] = ("point", np.array([f[name] for _, f in chosen]))
+    pc["held_out"] = ("point", np.array([i in held for i, _ in chosen]))
+    S = ("point", "strain")
+    data = {
+        "force_micro": (S, F_mi, {"units": "N/m", "long_name": "micro plate force, full tow"}),
+        "force_meso": (S, F_me, {"units": "N/m", "long_name": "meso plate force, full tow"}),
+        "width_micro": (S, W_mi, {"units": "m", "long_name": "micro tow width"}),
+        "width_meso": (S, W_me, {"units": "m", "long_name": "meso tow width"}),
+        "contact_width_meso": (S, C_me, {"units": "m", "long_name": "meso plate contact width"}),
+        "converged_meso": (S, conv, {"units": "1", "long_name": "meso increment converged"}),
+        "max_relative_force_error": ("point", max_err, {"units": "1", "long_name":
+                                     "max |F_meso - F_micro| / max F_micro"}),
+        "relative_l2_force_error": ("point", l2, {"units": "1", "long_name":
+                                    "||F_meso - F_micro||_2 / ||F_micro||_2"}),
+        "width_error": ("point", w_err, {"units": "1", "long_name":
+                        "max |W_meso - W_micro| / W_micro(0)"}),
+        "meso_wall_time": ("point", wall, {"units": "s", "long_name": "meso solve time"}),
+        "meso_cells": ("point", cells, {"units": "1", "long_name": "cells of the meso mesh"}),
+        "meso_status": ("point", np.array(status, dtype=str)),
+    }
+    coords = dict(pc, strain=("strain", strains, {"units": "1", "long_name":
+                  "transverse strain: thickness reduction / initial thickness"}))
+    failed = int(np.sum(~np.isfinite(max_err)))
+    attrs = {
+        "title": "multiscale_tow check: meso (fitted law) vs micro",
+        "Conventions": "CF-1.8",
+        "history": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        + " multiscale_tow.meso.check",
+        "max_relative_force_error": float(np.nanmax(max_err)) if failed < n else np.nan,
+        "mean_relative_l2_force_error": float(np.nanmean(l2)),
+        "max_width_error": float(np.nanmax(w_err)),
+        "points": str(points), "points_checked": n, "meso_failed": failed,
+        "law_model": law.model, "law_target": law.target,
+        "cells_per_thickness": cells_per_thickness,
+        "shear_ratio": float(mat.shear_ratio), "lateral_ratio": float(mat.lateral_ratio),
+        "lateral_stiffness_ratio": float(mat.lateral_stiffness_ratio),
+        "compared": "plate force of the whole tow (not fitted); the law is fitted to the "
+                    "core stress",
+    }
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def summary_table(ds) -> str:
+    """A plain-text table of a check dataset, one row per point."""
+    names = [c for c in ds.coords if ds[c].dims == ("point",) and c not in ("point", "held_out")]
+    head = " ".join(f"{n:>18s}" for n in names) + f" {'held out':>8s} {'max F err':>10s} " \
+        f"{'L2 F err':>9s} {'W err':>7s} {'time [s]':>8s}"
+    lines = [head]
+    for k in range(ds.sizes["point"]):
+        vals = " ".join(f"{float(ds[n].values[k]):18.4g}" for n in names)
+        lines.append(f"{vals} {str(bool(ds.held_out.values[k])):>8s} "
+                     f"{100 * ds.max_relative_force_error.values[k]:9.2f}% "
+                     f"{100 * ds.relative_l2_force_error.values[k]:8.2f}% "
+                     f"{100 * ds.width_error.values[k]:6.2f}% {ds.meso_wall_time.values[k]:8.2f}")
+    lines.append(f"max relative force error: {100 * ds.attrs['max_relative_force_error']:.2f} % "
+                 f"over {ds.attrs['points_checked']} points ({ds.attrs['points']})")
+    return "\n".join(lines)
