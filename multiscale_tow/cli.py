@@ -97,6 +97,38 @@ def _fit(args):
     return 0
 
 
+def _check(args):
+    import xarray as xr
+    from .law.fit import Law
+    from .meso.check import check, summary_table
+    from .micro.result import write_netcdf
+    law = Law.from_json(args.law)
+    with xr.open_dataset(args.cube) as cube:
+        cube = cube.load()
+    bar = None if args.quiet else _bar_progress("check")
+    ds = check(law, cube, args.points, cells_per_thickness=args.cells_per_thickness,
+               shear_ratio=args.shear_ratio, progress=bar)
+    write_netcdf(ds, args.output)
+    print(summary_table(ds))
+    print(f"check: wrote {args.output}", file=sys.stderr)
+    if args.plots:
+        from .plots import check_figures
+        for p in check_figures(ds, args.plots):
+            print(f"check: plot {p}", file=sys.stderr)
+    if ds.attrs["meso_failed"]:
+        print(f"check: {ds.attrs['meso_failed']} meso solve(s) failed: "
+              + "; ".join(m for m in ds.meso_status.values if "converged" not in m),
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _bar_progress(label):
+    def report(done, total):
+        print(f"{label}: {done}/{total} points", file=sys.stderr)
+    return report
+
+
 def _pct(v):
     return "diverged" if v is None else f"{100 * v:.2f} %"
 
@@ -195,9 +227,10 @@ def build_parser():
     p.add_argument("--model", default=None,
                    choices=["power", "exponential", "toll", "spline"],
                    help="fit this model only (default: the best by CV error)")
-    p.add_argument("--target", default="pressure", choices=["pressure", "stress"],
+    p.add_argument("--target", default="pressure", choices=["pressure", "stress", "core"],
                    help="pressure = plate force / initial width (default); stress = "
-                        "Love-Weber -stress_yy")
+                        "Love-Weber -stress_yy of the tow; core = Love-Weber -stress_yy "
+                        "of the central strip (a material law: what `check` needs)")
     p.add_argument("--exclude-unstable", action="store_true",
                    help="leave out points whose tangent was indefinite")
     p.add_argument("--include-irreproducible", action="store_true",
@@ -222,6 +255,26 @@ def build_parser():
     p.add_argument("--points", type=int, default=21, help="points of the table (default 21)")
     p.set_defaults(func=_export)
 
+    p = sub.add_parser("check", help="the fitted law in the FiPy continuum model vs micro",
+                       description="Run the meso (continuum, FiPy mesh) model with the "
+                                   "law as its material at design points the law was not "
+                                   "fitted on, compare its plate force and width with the "
+                                   "micro results of the cube, print a table and write "
+                                   "CHECK.nc (attribute max_relative_force_error).")
+    p.add_argument("law", metavar="LAW.json", help="a law fitted with --target core")
+    p.add_argument("cube", metavar="CUBE.nc", help="the cube the law was fitted on")
+    p.add_argument("--points", default="held-out", metavar="held-out|all|K",
+                   help="held-out (default): the points the law never saw; all: every "
+                        "usable point; K: the first K held-out points")
+    p.add_argument("-o", "--output", default="check.nc", metavar="CHECK.nc")
+    p.add_argument("--cells-per-thickness", type=int, default=8, metavar="N",
+                   help="meso mesh size: N cells through the quarter's thickness (default 8)")
+    p.add_argument("--shear-ratio", type=float, default=None, metavar="G",
+                   help="meso shear stiffness C66/C22 (default: the law's stated value)")
+    p.add_argument("--plots", default=None, metavar="DIR", help="write check.png into DIR")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=_check)
+
     p = sub.add_parser("run", help="the main job: sweep, fit, exports, plots, report",
                        description="Run the default (or given) design, fit the law, "
                                    "write the LS-DYNA, Abaqus and CSV exports and the "
@@ -241,10 +294,13 @@ def main(argv=None):
     from .scene import SceneError
     from .law.fit import LawError
     from .sweep import DesignError, SweepError
+    from .meso import MeshError
+    from .meso.check import CheckError
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SceneError, DesignError, SweepError, LawError, FileNotFoundError) as exc:
+    except (SceneError, DesignError, SweepError, LawError, CheckError, MeshError,
+            FileNotFoundError) as exc:
         print(f"multiscale-tow: error: {exc}", file=sys.stderr)
         return 2
 

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["micro_figures", "cross_section", "force_curve", "coating_curve", "law_figures"]
+__all__ = ["micro_figures", "cross_section", "force_curve", "coating_curve", "law_figures",
+           "check_figures"]
 
 
 def _plt():
@@ -161,3 +162,43 @@ def sweep_figure(cube, outdir) -> Path:
     fig.savefig(path, dpi=150)
     plt.close(fig)
     return path
+
+
+def check_figures(check, outdir) -> list[Path]:
+    """Meso vs micro force curves of a check dataset, and the error per point."""
+    plt = _plt()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    n = check.sizes["point"]
+    names = [c for c in check.coords if check[c].dims == ("point",)
+             and c not in ("point", "held_out")]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    e = 100 * check.strain.values
+    for k in range(n):
+        color = f"C{k % 10}"
+        label = ", ".join(f"{nm.split('.')[-1]}={float(check[nm].values[k]):.3g}"
+                          for nm in names)
+        ax.plot(e, check.force_micro.values[k] / 1e3, "o", ms=3, color=color)
+        ax.plot(e, check.force_meso.values[k] / 1e3, "-", color=color, label=label)
+    ax.set_xlabel("transverse strain [%]")
+    ax.set_ylabel("plate force [kN/m]")
+    ax.set_title("meso (lines, fitted law) vs micro (dots)")
+    ax.grid(alpha=0.3)
+    if n <= 10:
+        ax.legend(fontsize=5.5, loc="lower right")
+    err = 100 * check.max_relative_force_error.values
+    l2 = 100 * check.relative_l2_force_error.values
+    x = np.arange(n)
+    bx.bar(x - 0.2, err, 0.4, label="max relative force error")
+    bx.bar(x + 0.2, l2, 0.4, label="relative L2 force error")
+    bx.axhline(10, color="k", ls="--", lw=0.8, label="goal 10 %")
+    bx.set_xlabel("checked point")
+    bx.set_ylabel("error [%]")
+    bx.set_title(f"max over points {100 * check.attrs['max_relative_force_error']:.1f} %")
+    bx.legend(fontsize=7)
+    bx.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    path = outdir / "check.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]

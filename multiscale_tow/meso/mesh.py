@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["quarter_outline", "polygon_mesh", "MeshError"]
+__all__ = ["quarter_outline", "polygon_mesh", "polygon_triangles", "triangle_mesh", "MeshError"]
 
 
 class MeshError(ValueError):
@@ -72,13 +72,19 @@ def _not_collinear(poly):
 
 
 def polygon_mesh(polygon, size, *, min_vertex_spacing=None):
-    """A FiPy ``Mesh2D`` of triangles filling ``polygon`` [m] with edge length ~``size``.
+    """A FiPy ``Mesh2D`` of triangles filling ``polygon`` [m] with edge length ~``size``
+    (see :func:`polygon_triangles`)."""
+    return triangle_mesh(*polygon_triangles(polygon, size,
+                                            min_vertex_spacing=min_vertex_spacing))
+
+
+def polygon_triangles(polygon, size, *, min_vertex_spacing=None):
+    """gmsh triangles of ``polygon`` [m]: vertices (nv, 2) [m] and triangles (nt, 3).
 
     Outline vertices closer than ``min_vertex_spacing`` (default ``size / 3``) to the
     previous kept one are merged, so that short hull edges do not force tiny cells.
     """
     import gmsh
-    from fipy.meshes.mesh2D import Mesh2D
 
     poly = np.asarray(polygon, float)
     if size <= 0 or not np.isfinite(size):
@@ -121,8 +127,7 @@ def polygon_mesh(polygon, size, *, min_vertex_spacing=None):
     used = np.unique(tri)
     renum = np.full(len(xy), -1)
     renum[used] = np.arange(len(used))
-    xy, tri = xy[used], renum[tri]
-    return triangle_mesh(xy, tri)
+    return xy[used], renum[tri]
 
 
 def triangle_mesh(vertices, triangles):

@@ -63,7 +63,7 @@ def _system(op, mat, U, bc, body, scale, jacobian=True):
     nc, nb = op.n_cells, op.n_bfaces
     Rc = op.balance @ t.ravel()
     if body is not None:
-        Rc = Rc - (body * op.cell_volumes[:, None]).ravel()
+        Rc = Rc + (body * op.cell_volumes[:, None]).ravel()
     Ub = U[2 * nc:].reshape(nb, 2)
     tb = t[op.bface]
     Rb = np.where(bc.fixed, scale[:, None] * (Ub - bc.value),

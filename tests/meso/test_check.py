@@ -1,0 +1,97 @@
+"""The continuum check on the shipped reference cube: a law fitted on the sweep
+predicts the plate force at its held-out points; a deliberately wrong law fails."""
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from multiscale_tow.cli import main
+from multiscale_tow.law.fit import fit
+from multiscale_tow.meso.check import CheckError, check
+
+CUBE = Path(__file__).parents[2] / "data" / "reference_cube.nc"
+
+
+@pytest.fixture(scope="module")
+def cube():
+    with xr.open_dataset(CUBE) as c:
+        return c.load()
+
+
+@pytest.fixture(scope="module")
+def law(cube):
+    return fit(cube, target="core")
+
+
+@pytest.fixture(scope="module")
+def result(law, cube):
+    return check(law, cube, "held-out")
+
+
+def _errors(F_meso, F_micro):
+    """The error definitions, computed here from the curves."""
+    d = np.abs(F_meso - F_micro)
+    return d.max(axis=1) / F_micro.max(axis=1), np.sqrt((d ** 2).sum(1) / (F_micro ** 2).sum(1))
+
+
+def test_held_out_points_are_predicted(law, cube, result):
+    assert result.sizes["point"] == len(law.held_out) > 0
+    assert bool(result.held_out.all())
+    # the micro curves are the cube's, point by point
+    for k in range(result.sizes["point"]):
+        sel = {n: float(result[n].values[k]) for n in law.regressors.names}
+        np.testing.assert_array_equal(result.force_micro.values[k], cube.force.sel(sel).values)
+    mx, l2 = _errors(result.force_meso.values, result.force_micro.values)
+    np.testing.assert_allclose(result.max_relative_force_error.values, mx, rtol=1e-12)
+    np.testing.assert_allclose(result.relative_l2_force_error.values, l2, rtol=1e-12)
+    assert result.attrs["max_relative_force_error"] == pytest.approx(mx.max(), rel=1e-12)
+    # the goal of the check: ≤ 10 % max force error on points the law never saw
+    # (measured: 7.4 %, the largest at aspect ratio 8)
+    assert result.attrs["max_relative_force_error"] < 0.10
+    assert (result.converged_meso == 1).all()
+    assert np.all(result.width_error.values < 0.02)
+
+
+def test_wrong_law_fails_the_check(law, cube):
+    stiff = copy.deepcopy(law)
+    # the first regression column is the intercept of log θ: log 2 on the modulus
+    # parameter doubles the stress of the (toll) law everywhere
+    assert law.model in ("toll", "power", "exponential")
+    stiff.coefficients = np.array(law.coefficients, float)
+    stiff.coefficients[0, 0] += np.log(2.0)
+    e = np.linspace(0.01, 0.05, 5)
+    at = law.held_out[0]
+    np.testing.assert_allclose(stiff.stress(e, **at), 2 * law.stress(e, **at), rtol=1e-12)
+    res = check(stiff, cube, 2)
+    assert res.sizes["point"] == 2
+    assert res.attrs["max_relative_force_error"] > 0.5
+
+
+def test_check_refuses_a_tow_level_law(cube):
+    with pytest.raises(CheckError, match="target 'core'"):
+        check(fit(cube, model="toll"), cube)
+
+
+def test_check_cli(tmp_path, law, result, capsys):
+    law_path = tmp_path / "law.json"
+    law.to_json(law_path)
+    out = tmp_path / "check.nc"
+    assert main(["check", str(law_path), str(CUBE), "-o", str(out), "--plots",
+                 str(tmp_path), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "max relative force error" in text
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["max_relative_force_error"] == pytest.approx(
+            result.attrs["max_relative_force_error"], rel=1e-12)
+        assert ds.max_relative_force_error.attrs["units"] == "1"
+    assert (tmp_path / "check.png").stat().st_size > 10_000
+    assert main(["check", str(law_path), str(CUBE), "--points", "none", "-q",
+                 "-o", str(tmp_path / "x.nc")]) == 2
+    d = json.loads(law_path.read_text())
+    d["target"] = "pressure"
+    law_path.write_text(json.dumps(d))
+    assert main(["check", str(law_path), str(CUBE), "-q", "-o", str(tmp_path / "y.nc")]) == 2
+    assert "target 'core'" in capsys.readouterr().err
