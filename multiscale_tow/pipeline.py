@@ -1,12 +1,15 @@
-"""The main job: sweep -> law fit -> exports -> plots -> report, reusing finished work.
+"""The main job: sweep -> law fits -> exports -> continuum check -> plots -> report,
+reusing finished work.
 
 Every artefact is written into one folder with an index, ``report.md``. A rerun
 reuses what is there: the sweep resumes (or says nothing is left), and the law and
 its exports are rebuilt only when the cube changed (its design fingerprint and
 point counts are recorded in the law's provenance).
 
-The FiPy continuum check (issue 5) is not part of the pipeline yet; the report says
-so instead of showing a number.
+Two laws are fitted: ``law.json`` to the plate pressure F/W₀ (the tow's compression
+curve) and ``material.json`` to the core stress (``target = "core"``, a material law).
+The material law goes through the FiPy continuum check on the held-out points
+(``check.nc``, ``check.png``) and is exported alongside (``material.*``).
 """
 from __future__ import annotations
 
@@ -19,7 +22,13 @@ from pathlib import Path
 __all__ = ["run_pipeline", "ARTEFACTS"]
 
 ARTEFACTS = ("cube.nc", "law.json", "law.csv", "law.csv.json", "law.k", "law.inp",
-             "fit_curves.png", "fit_cv.png", "sweep_force.png", "report.md")
+             "fit_curves.png", "fit_cv.png", "sweep_force.png", "material.json",
+             "material.csv", "material.csv.json", "material.k", "material.inp", "check.nc",
+             "check.png", "report.md")
+
+
+def _pct(v):
+    return "diverged" if v is None else f"{100 * v:.2f} %"
 
 
 def _log(msg):
@@ -30,8 +39,9 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     """Run the whole pipeline; returns {artefact: path} and the timings."""
     import xarray as xr
     from .law.export import write_abaqus, write_csv, write_lsdyna
-    from .law.fit import Law, fit
-    from .plots import law_figures, sweep_figure
+    from .meso.check import check
+    from .micro.result import write_netcdf
+    from .plots import check_figures, law_figures, sweep_figure
     from .sweep import Design, run
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -44,23 +54,12 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     times["sweep"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    law_path = outdir / "law.json"
     key = {"design_fingerprint": cube.attrs.get("design_fingerprint", ""),
            "points_done": int(cube.attrs.get("points_done", 0))}
-    law = None
-    if law_path.exists():
-        old = Law.from_json(law_path)
-        if all(old.provenance.get(k) == v for k, v in key.items()):
-            law = old
-            _log(f"reusing {law_path} (same cube)")
-    fresh = law is None
-    if fresh:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            law = fit(cube)
-        law.provenance.update(key)
-        law.to_json(law_path)
-        _log(f"fitted law '{law.model}' -> {law_path}")
+    law_path, mat_path = outdir / "law.json", outdir / "material.json"
+    law, fresh = _fit_or_reuse(cube, law_path, key, "pressure")
+    material, fresh_m = _fit_or_reuse(cube, mat_path, key, "core")
+    fresh = fresh or fresh_m
     times["fit"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -72,24 +71,60 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
         vary = "aspect_ratio"
     else:
         at_list, vary = [at], None
-    paths = {"cube.nc": cube_path, "law.json": law_path}
-    todo = fresh or not all((outdir / n).exists() for n in ARTEFACTS[2:-1])
+    paths = {"cube.nc": cube_path, "law.json": law_path, "material.json": mat_path}
+    exports = [n for n in ARTEFACTS if n not in paths and not n.startswith("check")
+               and n != "report.md"]
+    todo = fresh or not all((outdir / n).exists() for n in exports)
     if todo:
-        paths["law.csv"], paths["law.csv.json"] = write_csv(law, outdir / "law.csv", at)
-        paths["law.k"] = write_lsdyna(law, outdir / "law.k", at_list, vary=vary)[0]
-        paths["law.inp"] = write_abaqus(law, outdir / "law.inp", at)[0]
+        for stem, lw in (("law", law), ("material", material)):
+            paths[f"{stem}.csv"], paths[f"{stem}.csv.json"] = write_csv(
+                lw, outdir / f"{stem}.csv", at)
+            paths[f"{stem}.k"] = write_lsdyna(lw, outdir / f"{stem}.k", at_list, vary=vary)[0]
+            paths[f"{stem}.inp"] = write_abaqus(lw, outdir / f"{stem}.inp", at)[0]
         paths["fit_curves.png"], paths["fit_cv.png"] = law_figures(law, cube, outdir)
         paths["sweep_force.png"] = sweep_figure(cube, outdir)
     else:
         _log("reusing exports and plots")
-        for n in ARTEFACTS[2:-1]:
+        for n in exports:
             paths[n] = outdir / n
     times["exports_and_plots"] = time.perf_counter() - t0
-    paths["report.md"] = _report(outdir, cube, law, at, times)
+
+    t0 = time.perf_counter()
+    check_path = outdir / "check.nc"
+    if not fresh and check_path.exists() and (outdir / "check.png").exists():
+        _log(f"reusing {check_path}")
+        chk = xr.open_dataset(check_path).load()
+    else:
+        chk = check(material, cube, "held-out")
+        write_netcdf(chk, check_path)
+        check_figures(chk, outdir)
+        _log(f"continuum check: max relative force error "
+             f"{100 * chk.attrs['max_relative_force_error']:.2f} % on "
+             f"{chk.attrs['points_checked']} held-out points -> {check_path}")
+    paths["check.nc"], paths["check.png"] = check_path, outdir / "check.png"
+    times["check"] = time.perf_counter() - t0
+    paths["report.md"] = _report(outdir, cube, law, at, times, material, chk)
     return paths, times
 
 
-def _report(outdir, cube, law, at, times):
+def _fit_or_reuse(cube, path, key, target):
+    from .law.fit import Law, fit
+    if path.exists():
+        old = Law.from_json(path)
+        if old.target == target and all(old.provenance.get(k) == v for k, v in key.items()):
+            _log(f"reusing {path} (same cube)")
+            return old, False
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit(cube, target=target)
+    law.provenance.update(key)
+    law.to_json(path)
+    _log(f"fitted law '{law.model}' ({target}) -> {path}")
+    return law, True
+
+
+def _report(outdir, cube, law, at, times, material, chk):
+    from .meso.check import summary_table
     cv = law.cross_validation
     rows = []
     for name, sc in cv["all_models"].items():
@@ -102,7 +137,7 @@ def _report(outdir, cube, law, at, times):
 Design: {cube.attrs.get('design_kind')} with {cube.attrs['points_done']} points done,
 {cube.attrs['points_failed']} failed, {cube.attrs['points_not_run']} not run.
 Timings here: sweep {times['sweep']:.1f} s, fit {times['fit']:.1f} s,
-exports and plots {times['exports_and_plots']:.1f} s.
+exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['check']:.1f} s.
 
 ## Files
 
@@ -116,6 +151,10 @@ exports and plots {times['exports_and_plots']:.1f} s.
 | [sweep_force.png](sweep_force.png) | force curves of every design point |
 | [fit_curves.png](fit_curves.png) | the law against the micro curves (held-out points open) |
 | [fit_cv.png](fit_cv.png) | cross-validated error per model |
+| [material.json](material.json) | material law (core stress vs strain), the one the continuum check uses |
+| [material.csv](material.csv), [material.k](material.k), [material.inp](material.inp) | its exports, same formats and units as above |
+| [check.nc](check.nc) | continuum check: meso vs micro force curves and errors per held-out point |
+| [check.png](check.png) | the check's curves and errors |
 
 ## Law
 
@@ -134,8 +173,20 @@ Model **{law.model}** fitted to the {law.target} (plate force / initial width), 
 
 ## Continuum check
 
-Not available yet: the FiPy meso model (issue 5) is not built. The held-out points in
-`law.json` are reserved for it.
+The material law (**{material.model}**, fitted to the core stress; CV RMS
+{_pct(material.cross_validation['rms_relative_error'])}) is the material of the FiPy
+meso model of each held-out point's tow outline, pressed by a rigid plate. Its plate
+force, which no fit saw, against the micro force:
+**max relative force error {100 * chk.attrs['max_relative_force_error']:.2f} %** over
+{chk.attrs['points_checked']} held-out points (goal ≤ 10 %), mean relative L2 error
+{100 * chk.attrs['mean_relative_l2_force_error']:.2f} %, max width error
+{100 * chk.attrs['max_width_error']:.2f} %.
+
+```
+{summary_table(chk)}
+```
+
+![check](check.png)
 """
     path = outdir / "report.md"
     path.write_text(text)

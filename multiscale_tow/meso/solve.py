@@ -25,6 +25,9 @@ __all__ = ["Boundary", "solve_static", "compress", "MesoError", "traction"]
 _DEPS = np.array([[1.0, 0, 0, 0], [0, 0, 0, 1.0], [0, 1.0, 1.0, 0]])   # dε/dg
 
 
+ROUND_OFF = 1e-7   #: residual below which a stalled Newton solve counts as converged
+
+
 class MesoError(RuntimeError):
     """A meso solve that cannot go on (the message says where and why)."""
 
@@ -111,6 +114,7 @@ def solve_static(op: Operator, mat: Material, bc: Boundary, U0=None, *, body=Non
         1e-300)
     ref_force = mat.reference_modulus() * float(op.face_areas.mean()) * 1e-12
     info = {"converged": False, "iterations": 0, "residual": np.inf}
+    res_prev = np.inf
     for it in range(max_iterations + 1):
         R, t, s, J = _system(op, mat, U, bc, body, scale)
         f_scale = max(float(np.abs(t).max()), ref_force)
@@ -119,6 +123,13 @@ def solve_static(op: Operator, mat: Material, bc: Boundary, U0=None, *, body=Non
         if res <= tolerance:
             info["converged"] = True
             break
+        if res <= ROUND_OFF and res > 0.5 * res_prev:
+            # Newton stopped gaining: the residual is at the round-off floor of this
+            # system (recorded in the output as ``residual``)
+            info["converged"] = True
+            info["round_off"] = True
+            break
+        res_prev = res
         if it == max_iterations:
             break
         try:
