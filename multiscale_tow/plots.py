@@ -176,8 +176,7 @@ def check_figures(check, outdir) -> list[Path]:
     e = 100 * check.strain.values
     for k in range(n):
         color = f"C{k % 10}"
-        label = ", ".join(f"{nm.split('.')[-1]}={float(check[nm].values[k]):.3g}"
-                          for nm in names)
+        label = f"#{k} (" + ", ".join(f"{float(check[nm].values[k]):.3g}" for nm in names) + ")"
         ax.plot(e, check.force_micro.values[k] / 1e3, "o", ms=3, color=color)
         ax.plot(e, check.force_meso.values[k] / 1e3, "-", color=color, label=label)
     ax.set_xlabel("transverse strain [%]")
@@ -185,7 +184,9 @@ def check_figures(check, outdir) -> list[Path]:
     ax.set_title("meso (lines, fitted law) vs micro (dots)")
     ax.grid(alpha=0.3)
     if n <= 10:
-        ax.legend(fontsize=5.5, loc="lower right")
+        ax.legend(fontsize=6.5, loc="upper left",
+                  title="point (" + ", ".join(nm.split(".")[-1] for nm in names) + ")",
+                  title_fontsize=6.5)
     err = 100 * check.max_relative_force_error.values
     l2 = 100 * check.relative_l2_force_error.values
     x = np.arange(n)

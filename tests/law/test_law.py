@@ -191,3 +191,33 @@ fiber_modulus = { min = 230e9, max = 600e9, log = true }
     # the same tow with a stiffer fibre is stiffer (a power law in the modulus)
     lo, hi = law.validity["fiber_modulus"]["min"], law.validity["fiber_modulus"]["max"]
     assert law.stress(0.03, fiber_modulus=hi) > law.stress(0.03, fiber_modulus=lo)
+
+
+def test_core_target_is_a_material_law_of_the_square_lattice():
+    """Target 'core' fits −core_stress_yy; on the square lattice the core σxx/σyy
+    (lateral_ratio) is ~0 (columns carry the load) and the core stiffness is the
+    contact stiffness per filament, k = π E_f L / (8 (1 − ν²)) per unit area."""
+    from pathlib import Path
+    import xarray as xr
+    from multiscale_tow.law.fit import fit, prepare
+    with xr.open_dataset(Path(__file__).parents[2] / "data" / "reference_cube.nc") as cube:
+        cube = cube.load()
+    data = prepare(cube, target="core")
+    np.testing.assert_array_equal(data.p, -cube.core_stress_yy.stack(
+        point=[d for d in cube.force.dims if d != "strain"]).transpose("point", "strain").values)
+    law = fit(cube, target="core")
+    assert law.target == "core"
+    assert abs(law.lateral["lateral_ratio"]) < 0.01
+    assert law.lateral["shear_ratio"] > 0 and law.lateral["lateral_stiffness_ratio"] == 1.0
+    # initial modulus of the core against the series springs of one column: n rows in
+    # the quarter, the top filament moves with the plate (kinematic contact), so n − 1
+    # contacts plus half of the one with the mirror image carry the n·d of height
+    sel = dict(aspect_ratio=4.0, coating_thickness=2.5e-6, fiber_modulus=400e9,
+               coating_modulus=1e9)
+    k = np.pi * 400e9 / (8 * (1 - 0.2 ** 2))
+    n = round(float(cube.thickness.sel(sel).isel(strain=0)) / 2 / 10e-6)
+    p1 = -float(cube.core_stress_yy.sel(sel).isel(strain=1))
+    e1 = float(cube.strain[1])
+    assert p1 / e1 == pytest.approx(k * n / (n - 0.5), rel=0.03)
+    with pytest.raises(LawError, match="target"):
+        prepare(cube, target="bogus")
