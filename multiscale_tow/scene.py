@@ -62,6 +62,7 @@ class Contact:
     law: str = "linear"                      #: linear (paper eq. 1) | johnson
     separation_stiffness_ratio: float = 0.1  #: k_sep / k
     tangential_stiffness_ratio: float = 0.1  #: k_t / k, elastic stick of bonded pairs (0: literal paper)
+    friction: float = 0.0                    #: Coulomb μ of the other contacts (0: paper), stick stiffness k_t
 
 
 @dataclass(frozen=True)
@@ -115,6 +116,7 @@ _RANGES = {
     ("coating", "strength"): (0.0, None, True),
     ("contact", "separation_stiffness_ratio"): (0.0, 10.0, True),
     ("contact", "tangential_stiffness_ratio"): (0.0, 10.0, True),
+    ("contact", "friction"): (0.0, 10.0, True),
     ("loading", "final_strain"): (0.0, 0.6, False),
     ("loading", "increments"): (1, 100000, True),
     ("loading", "stop_at_coating_stress"): (0.0, None, True),
@@ -257,6 +259,14 @@ class Scene:
         if a < b:
             raise SceneError(f"tow.semi_axes = [{a}, {b}]: give the width semi-axis a first "
                              "(a >= b; the plate compresses along b)")
+        if self.contact.friction > 0:
+            if self.contact.tangential_stiffness_ratio <= 0:
+                raise SceneError(f"contact.friction = {self.contact.friction} needs a stick "
+                                 "stiffness: set contact.tangential_stiffness_ratio > 0")
+            if self.solver.method != "newton":
+                raise SceneError(f"contact.friction = {self.contact.friction}: friction "
+                                 "dissipates energy, so solver.method must be 'newton' "
+                                 "(not an energy minimisation)")
         nu_t = self.fiber.transverse_poisson_ratio
         if nu_t >= 0.5:
             raise SceneError(f"fiber.transverse_poisson_ratio = {nu_t} must be < 0.5")

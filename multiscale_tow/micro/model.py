@@ -157,7 +157,7 @@ class Model:
         slip = np.einsum("ij,ij->i", r - r0, n)
         return n, slip
 
-    def element_terms(self, x, pairs, rods, tangent=True, energy=True):
+    def element_terms(self, x, pairs, rods, tangent=True, energy=True, friction=None):
         """Per-element dofs, dE/d(dofs) and d²E/d(dofs)² of every interaction.
 
         Returns (energy or None, blocks) with one block per kind of interaction:
@@ -192,6 +192,13 @@ class Model:
             kmat = ((bp.w * self.k_t)[:, None, None] * n[:, :, None] * n[:, None, :]
                     if tangent else None)
             sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, kmat))
+        if friction is not None:
+            fb = friction.block(pairs, x, tangent)
+            if fb is not None:
+                sub, force, kmat, stored, _ = fb
+                if energy:
+                    total += stored
+                sets.append((sub, force, kmat))
         for elems, f, kmat in sets:
             dofs, sv, svsv = self._layout(elems)
             grad = np.tile(f, (1, 2)) * sv
@@ -221,8 +228,8 @@ class Model:
         vals = np.concatenate([b[1].ravel() for b in blocks])
         return np.bincount(dofs, weights=vals, minlength=2 * self.n)
 
-    def energy(self, x, pairs, rods):
-        return self.element_terms(x, pairs, rods, tangent=False)[0]
+    def energy(self, x, pairs, rods, friction=None):
+        return self.element_terms(x, pairs, rods, tangent=False, friction=friction)[0]
 
     def gradient_and_tangent(self, x, pairs, rods, tangent=True):
         """Energy, gradient (N, 2) [N/m] and the tangent as COO triplets (2N dofs)."""

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from .friction import FrictionState
 from .model import Model, Pairs
 
 
@@ -49,6 +50,8 @@ class PlateProblem:
         self.fixed_sym[1::2] = model.on_y
         self.margin = margin * d
         self.rods = model.rods
+        mu = model.scene.contact.friction
+        self.friction = FrictionState(model, mu) if mu > 0 else None
         self._search_at = None
         self._pairs = None
 
@@ -111,7 +114,7 @@ class PlateProblem:
     # -- energy -------------------------------------------------------------------
     def energy(self, u):
         x = u.reshape(-1, 2)
-        return self.model.energy(x, self.pairs(x), self.rods)
+        return self.model.energy(x, self.pairs(x), self.rods, friction=self.friction)
 
     def evaluate(self, u, energy=True):
         """Energy, gradient (2N,) and the tangent (2N × 2N, CSC).
@@ -122,7 +125,8 @@ class PlateProblem:
         """
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
-        e, blocks = self.model.element_terms(x, pairs, self.rods, energy=energy)
+        e, blocks = self.model.element_terms(x, pairs, self.rods, energy=energy,
+                                             friction=self.friction)
         g = self.model.gradient(blocks)
         pattern = self._pattern_for(pairs, blocks)
         self.ordering = pattern.perm
@@ -131,15 +135,17 @@ class PlateProblem:
     def gradient(self, u):
         x = u.reshape(-1, 2)
         blocks = self.model.element_terms(x, self.pairs(x), self.rods, tangent=False,
-                                          energy=False)[1]
+                                          energy=False, friction=self.friction)[1]
         return self.model.gradient(blocks)
 
     def _pattern_for(self, pairs, blocks):
         # keyed on the list objects themselves (an id() could be reused after a free)
-        key = getattr(self, "_pattern_key", (None, None))
-        if key[0] is not pairs or key[1] is not self.rods:
+        # (and on the friction history, which decides which pairs carry friction)
+        hist = self.friction.keys if self.friction is not None else None
+        key = getattr(self, "_pattern_key", (None, None, None))
+        if key[0] is not pairs or key[1] is not self.rods or key[2] is not hist:
             self._pattern = _Pattern([b[0] for b in blocks], 2 * self.model.n)
-            self._pattern_key = (pairs, self.rods)
+            self._pattern_key = (pairs, self.rods, hist)
         return self._pattern
 
     # -- history ------------------------------------------------------------------

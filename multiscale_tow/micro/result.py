@@ -42,6 +42,12 @@ VARIABLES = {
                              "(-1: unknown)", np.int32),
     "symmetry_deviation": ("m", "largest departure from mirror symmetry (full model)", float),
     "coating_rods": ("1", "intact coating rods in the model", np.int32),
+    "sticking_contacts": ("1", "frictional contacts sticking at the end of the increment, "
+                          "full tow (contact.friction > 0)", np.int32),
+    "slipping_contacts": ("1", "frictional contacts slipping at the end of the increment, "
+                          "full tow", np.int32),
+    "friction_dissipation": ("J/m", "energy dissipated by friction up to the increment, "
+                             "per metre of tow length, full tow", float),
 }
 
 

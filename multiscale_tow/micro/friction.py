@@ -1,0 +1,151 @@
+"""Coulomb friction between filaments, with history: an elastic stick spring per
+contact and a return mapping in the Newton loop.
+
+Every contact that is not bonded (bonded pairs carry the sizing bond's stick spring,
+``contact.tangential_stiffness_ratio``, and never slip) gets, once it has been closed
+at a converged increment, an anchor ``a`` and a tangent direction ``τ`` (⊥ to the
+centre line then). In the next increments its tangential gap is ``g = (r − a)·τ``
+(``r`` the centre-to-centre vector) and its tangential force the return mapping of
+:func:`coulomb`: ``f = k_t g`` while ``|k_t g| ≤ μ N`` (stick), else ``f = μ N sign g``
+(slip), ``N`` the compressive normal force of the contact law. The tangent is
+consistent: stick ``k_t τ⊗τ``; slip ``μ sign(g) τ ⊗ ∂N/∂r`` (not symmetric). At the end
+of each converged increment (:meth:`FrictionState.commit`) slipping anchors move so
+that the spring holds exactly ``μN``, the plastic slip's dissipation ``|f| |Δslip|``
+(≥ 0) is added up, contacts that opened are forgotten and new ones anchored where
+they are (no tangential force in the increment a contact closes in: a lag of one
+increment, which vanishes as the increments shrink).
+
+Friction with the symmetry planes is nil by construction: a filament and its own
+mirror image never move tangentially relative to each other. The plate is
+frictionless.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["coulomb", "FrictionState"]
+
+
+def coulomb(g, normal, mu, k_t):
+    """Return mapping of one Coulomb spring per entry (vectorised).
+
+    ``g`` tangential gap [m], ``normal`` compressive normal force [N/m] (tension: no
+    friction), ``mu`` friction coefficient, ``k_t`` stick stiffness [N/m per m].
+    Returns ``(f, slipping, df_dg, df_dN)``.
+
+    >>> f, slip, *_ = coulomb(np.array([1e-9, 1e-6]), np.array([100.0, 100.0]), 0.1, 1e9)
+    >>> f.tolist(), slip.tolist()
+    ([1.0, 10.0], [False, True])
+    """
+    limit = mu * np.maximum(normal, 0.0)
+    trial = k_t * g
+    slip = np.abs(trial) > limit
+    sign = np.sign(trial)
+    f = np.where(slip, limit * sign, trial)
+    df_dg = np.where(slip, 0.0, k_t)
+    df_dN = np.where(slip & (normal > 0), mu * sign, 0.0)
+    return f, slip, df_dg, df_dN
+
+
+class FrictionState:
+    """History of the frictional contacts of one solve (sorted by pair key)."""
+
+    def __init__(self, model, mu):
+        self.model = model
+        self.mu = float(mu)
+        self.k_t = model.k_t
+        self.keys = np.zeros(0, np.int64)
+        self.anchor = np.zeros((0, 2))
+        self.tau = np.zeros((0, 2))
+        self.dissipation = 0.0          # J/m of the modelled part, cumulative
+        self.sticking = 0
+        self.slipping = 0
+
+    def copy(self):
+        new = FrictionState.__new__(FrictionState)
+        new.__dict__.update(self.__dict__)
+        new.keys, new.anchor, new.tau = self.keys.copy(), self.anchor.copy(), self.tau.copy()
+        return new
+
+    def _match(self, pairs):
+        """Indices of the pairs with a history entry, and those entries."""
+        free = ~pairs.bonded
+        keys = pairs.keys(self.model.n)
+        pos = np.searchsorted(self.keys, keys)
+        pos = np.minimum(pos, max(len(self.keys) - 1, 0))
+        found = free & (len(self.keys) > 0)
+        if len(self.keys):
+            found &= self.keys[pos] == keys
+        idx = np.flatnonzero(found)
+        return idx, pos[idx]
+
+    def _evaluate(self, pairs, x, idx, hist):
+        sub = pairs.take(idx)
+        r, s, _, dphi, ddphi = self.model.pair_terms(sub, x, energy=False)
+        tau, a = self.tau[hist], self.anchor[hist]
+        g = np.einsum("ij,ij->i", r - a, tau)
+        normal = -dphi
+        f, slip, df_dg, df_dN = coulomb(g, normal, self.mu, self.k_t)
+        return sub, r, s, ddphi, tau, g, normal, f, slip, df_dg, df_dN
+
+    def block(self, pairs, x, tangent=True):
+        """(elements, dE/dr-like force (E, 2), d/dr of it (E, 2, 2), stored energy)."""
+        idx, hist = self._match(pairs)
+        if idx.size == 0:
+            return None
+        sub, r, s, ddphi, tau, g, normal, f, slip, df_dg, df_dN = self._evaluate(
+            pairs, x, idx, hist)
+        w = sub.w
+        force = (w * f)[:, None] * tau
+        kmat = None
+        if tangent:
+            rhat = r / np.maximum(s, 1e-12 * self.model.d)[:, None]
+            dN = (-ddphi)[:, None] * rhat                     # ∂N/∂r
+            row = df_dg[:, None] * tau + df_dN[:, None] * dN  # ∂f/∂r
+            kmat = w[:, None, None] * tau[:, :, None] * row[:, None, :]
+        stored = float(np.dot(w, 0.5 * f * f / self.k_t))
+        return sub, force, kmat, stored, bool(slip.any())
+
+    def commit(self, pairs, x):
+        """After a converged increment: move slipping anchors, add and drop contacts."""
+        model = self.model
+        idx, hist = self._match(pairs)
+        diss = 0.0
+        keep_keys, keep_a, keep_t = [], [], []
+        n_slip = n_stick = 0
+        if idx.size:
+            sub, r, s, ddphi, tau, g, normal, f, slip, *_ = self._evaluate(pairs, x, idx, hist)
+            closed = s < model.d
+            # plastic slip increment and its dissipation
+            dslip = g - f / self.k_t
+            diss = float(np.dot(sub.w, np.abs(f) * np.abs(dslip)))
+            a = self.anchor[hist].copy()
+            a[slip] += (dslip[slip])[:, None] * tau[slip]
+            keep_keys.append(self.keys[hist][closed])
+            keep_a.append(a[closed])
+            keep_t.append(tau[closed])
+            n_slip = float(np.sum(sub.w[slip & closed]))      # weighted: modelled share
+            n_stick = float(np.sum(sub.w[~slip & closed]))
+        # new contacts: closed, not bonded, without history
+        r_all = pairs.sj * x[pairs.j] - x[pairs.i]
+        s_all = np.linalg.norm(r_all, axis=1)
+        new = (~pairs.bonded) & (s_all < model.d)
+        new[idx] = False
+        if new.any():
+            keys = pairs.keys(model.n)[new]
+            rn = r_all[new]
+            t = np.stack([-rn[:, 1], rn[:, 0]], axis=1) / s_all[new][:, None]
+            keep_keys.append(keys)
+            keep_a.append(rn)
+            keep_t.append(t)
+        if keep_keys:
+            keys = np.concatenate(keep_keys)
+            order = np.argsort(keys, kind="stable")
+            self.keys = keys[order]
+            self.anchor = np.concatenate(keep_a)[order]
+            self.tau = np.concatenate(keep_t)[order]
+        else:
+            self.keys, self.anchor, self.tau = np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2))
+        self.dissipation += diss
+        self.sticking, self.slipping = n_stick, n_slip
+        return diss

@@ -1,0 +1,156 @@
+"""Coulomb friction with history: the return mapping, a filament pushed tangentially,
+the consistent tangent, dissipation, convergence with increment size, and μ = 0."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import multiscale_tow as mt
+from multiscale_tow.micro.friction import FrictionState, coulomb
+from multiscale_tow.micro.model import build_model
+from multiscale_tow.scene import SceneError
+
+D = 10e-6
+
+
+def test_return_mapping_sticks_below_and_slides_at_mu_n():
+    k_t, mu, N = 2e9, 0.3, 50.0
+    g = np.linspace(-3, 3, 61) * mu * N / k_t        # up to 3× the slip threshold
+    f, slip, df_dg, df_dN = coulomb(g, np.full_like(g, N), mu, k_t)
+    stick = np.abs(g) <= mu * N / k_t
+    np.testing.assert_allclose(f[stick], k_t * g[stick])
+    np.testing.assert_allclose(f[~stick], mu * N * np.sign(g[~stick]))
+    assert np.all(np.abs(f) <= mu * N * (1 + 1e-12))
+    np.testing.assert_array_equal(slip, ~stick)
+    np.testing.assert_allclose(df_dg, np.where(stick, k_t, 0.0))
+    np.testing.assert_allclose(df_dN, np.where(stick, 0.0, mu * np.sign(g)))
+    # in tension there is no friction
+    f, *_ = coulomb(np.array([1e-9]), np.array([-5.0]), mu, k_t)
+    assert f[0] == 0.0
+
+
+def _pair_model(mu=0.3):
+    """Two filaments 1.5 d apart (not bonded), full symmetry, no coating."""
+    scene = mt.Scene.paper().replace({"tow.symmetry": "full", "coating.thickness": 0.0,
+                                      "contact.friction": mu})
+    X = np.array([[0.0, 0.0], [1.5 * D, 0.0]])
+    model = build_model(scene, X=X)
+    assert model.bonded.size == 0
+    return model
+
+
+def _pushed(model, state, overlap, shift):
+    """Filament 1 pressed onto filament 0 by ``overlap`` and moved up by ``shift``;
+    returns the friction part of the internal force (with minus without friction)."""
+    x = np.array([[0.0, 0.0], [D - overlap, shift]])
+    pairs = model.candidates(x, 1.5 * D)
+    _, blocks = model.element_terms(x, pairs, model.rods, friction=state)
+    _, plain = model.element_terms(x, pairs, model.rods)
+    g = (model.gradient(blocks) - model.gradient(plain)).reshape(-1, 2)
+    return x, pairs, g
+
+
+def _normal(model, overlap, shift):
+    """Normal force of the contact law at that position (≈ k·overlap, paper eq. 1)."""
+    x = np.array([[0.0, 0.0], [D - overlap, shift]])
+    pairs = model.candidates(x, 1.5 * D)
+    return float(-model.pair_terms(pairs, x)[3][0])
+
+
+def test_filament_pushed_tangentially_sticks_then_slides():
+    model = _pair_model(mu=0.3)
+    state = FrictionState(model, 0.3)
+    overlap = 1e-3 * D
+    x, pairs, _ = _pushed(model, state, overlap, 0.0)
+    state.commit(pairs, x)                       # contact closed: anchored here
+    N = model.k * overlap                        # linear contact, paper eq. 1
+    threshold = 0.3 * N / model.k_t
+    for shift, sticks in ((0.5 * threshold, True), (0.99 * threshold, True),
+                          (1.5 * threshold, False), (5 * threshold, False)):
+        _, _, g = _pushed(model, state, overlap, shift)
+        # tangential (y) force on filament 1 = dE/dy_1
+        expected = model.k_t * shift if sticks else 0.3 * _normal(model, overlap, shift)
+        assert g[1, 1] == pytest.approx(expected, rel=1e-4)
+        assert abs(g[1, 0]) < 1e-12 * expected      # along the contact's tangent
+        assert g[0, 1] == pytest.approx(-g[1, 1], rel=1e-12)      # action = reaction
+    # after a slipping increment the anchor moves: pulling back by the threshold
+    # from there unloads the spring to zero force
+    x, pairs, _ = _pushed(model, state, overlap, 5 * threshold)
+    diss = state.commit(pairs, x)
+    N5 = _normal(model, overlap, 5 * threshold)
+    slip = 5 * threshold - 0.3 * N5 / model.k_t
+    assert diss == pytest.approx(0.3 * N5 * slip, rel=1e-9)      # μN × plastic slip
+    _, _, g = _pushed(model, state, overlap, 5 * threshold - 0.3 * N5 / model.k_t)
+    assert abs(g[1, 1]) < 1e-9 * 0.3 * N
+
+
+@pytest.mark.parametrize("shift_factor", [0.5, 3.0])     # stick, slip
+def test_friction_tangent_is_consistent(shift_factor):
+    model = _pair_model(mu=0.3)
+    state = FrictionState(model, 0.3)
+    overlap = 1e-3 * D
+    x, pairs, _ = _pushed(model, state, overlap, 0.0)
+    state.commit(pairs, x)
+    shift = shift_factor * 0.3 * model.k * overlap / model.k_t
+    x = np.array([[0.0, 0.0], [D - overlap, shift]])
+    pairs = model.candidates(x, 1.5 * D)
+    e, g, trip = model.gradient_and_tangent(x, pairs, model.rods)
+    _, blocks = model.element_terms(x, pairs, model.rods, friction=state)
+    rows = np.concatenate([np.repeat(b[0], 4, axis=1).ravel() for b in blocks])
+    cols = np.concatenate([np.tile(b[0], (1, 4)).ravel() for b in blocks])
+    vals = np.concatenate([b[2].ravel() for b in blocks])
+    K = sp.coo_matrix((vals, (rows, cols)), shape=(4, 4)).toarray()
+    h = 1e-6 * overlap
+    Kfd = np.zeros((4, 4))
+    for i in range(4):
+        for sgn in (1, -1):
+            xp = x.ravel().copy()
+            xp[i] += sgn * h
+            xp = xp.reshape(-1, 2)
+            _, b = model.element_terms(xp, pairs, model.rods, friction=state)
+            Kfd[:, i] += sgn * model.gradient(b) / (2 * h)
+    np.testing.assert_allclose(K, Kfd, atol=1e-6 * np.abs(Kfd).max())
+    if shift_factor > 1:
+        assert not np.allclose(K, K.T)               # slipping: not symmetric
+
+
+@pytest.fixture(scope="module")
+def random_tow():
+    return mt.Scene.paper().replace({"tow.packing": "random", "tow.symmetry": "full",
+                                     "tow.semi_axes": [0.3e-3, 0.08e-3],
+                                     "loading.increments": 20})
+
+
+def test_friction_dissipates_and_converges_with_increment_size(random_tow):
+    runs = {}
+    for inc in (10, 20, 40):
+        ds = mt.solve(random_tow.replace({"contact.friction": 0.3, "loading.increments": inc}))
+        assert ds.attrs["status"] == "completed", ds.attrs["message"]
+        assert (ds.converged == 1).all()
+        d = ds.friction_dissipation.values
+        assert np.all(np.diff(d) >= 0) and d[-1] > 0          # never negative
+        assert ds.slipping_contacts.values.max() > 0
+        runs[inc] = float(ds.force.values[-1])
+    e1 = abs(runs[10] - runs[20])
+    e2 = abs(runs[20] - runs[40])
+    assert e2 < e1 or e2 < 1e-4 * runs[40]
+    assert e2 < 0.01 * runs[40]
+
+
+def test_friction_free_run_is_the_frictionless_solver(random_tow):
+    a = mt.solve(random_tow)
+    b = mt.solve(random_tow.replace({"contact.friction": 0.0}))
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    assert (a.friction_dissipation == 0).all() and (a.slipping_contacts == 0).all()
+    c = mt.solve(random_tow.replace({"contact.friction": 0.3}))
+    assert not np.array_equal(a.force.values, c.force.values)     # friction does act
+
+
+def test_friction_needs_a_stick_stiffness_and_newton():
+    with pytest.raises(SceneError, match="tangential_stiffness_ratio"):
+        mt.Scene.paper().replace({"contact.friction": 0.2,
+                                  "contact.tangential_stiffness_ratio": 0.0})
+    with pytest.raises(SceneError, match="newton"):
+        mt.Scene.paper().replace({"contact.friction": 0.2, "solver.method": "minimise"})
+    with pytest.raises(SceneError, match="contact.friction"):
+        mt.Scene.paper().replace({"contact.friction": -0.1})
