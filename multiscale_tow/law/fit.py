@@ -76,6 +76,7 @@ class Data:
     counts: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     lateral_p: np.ndarray | None = None   # (P, S) core −σxx [Pa] (target "core")
+    rupture: np.ndarray | None = None     # (P,) coating rupture strain (NaN: none)
 
 
 TARGETS = ("pressure", "stress", "core")
@@ -139,7 +140,9 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     return Data(names=list(names), factors=factors[ok].astype(float),
                 strain=cube.strain.values.astype(float), p=p[ok], vf0=vf0[ok],
                 width_ratio=width[ok] / width[ok][:, :1], counts=counts, provenance=prov,
-                lateral_p=lateral)
+                lateral_p=lateral,
+                rupture=(stacked.coating_rupture_strain.values[ok].astype(float)
+                         if "coating_rupture_strain" in stacked else None))
 
 
 # -- regression of parameters on factors ---------------------------------------------
@@ -211,6 +214,7 @@ class Law:
     excluded: dict = field(default_factory=dict)
     vf0: dict = field(default_factory=dict)   # regression of the initial Vf (toll)
     monotone: bool = True
+    rupture: dict = field(default_factory=dict)   # regression of the coating rupture strain
 
     # evaluation ---------------------------------------------------------------------
     def _check(self, strain, factors, strict):
@@ -259,6 +263,16 @@ class Law:
         fn = model.tangent if derivative else model.stress
         return fn(strain, self._theta(n, factors), self._vf0(n, factors)).reshape(shape)
 
+    def rupture_strain(self, **factors):
+        """Strain of first coating rupture predicted from the factors (NaN if the cube
+        had too few ruptured points to fit it; see ``law.rupture``)."""
+        if not self.rupture.get("coefficients"):
+            return np.nan
+        n = max(np.size(v) for v in factors.values()) if factors else 1
+        X = self.regressors.matrix(factors, n)
+        out = np.exp(X @ np.asarray(self.rupture["coefficients"], float))
+        return out if n > 1 else float(out[0])
+
     def width_ratio(self, strain):
         """W/W₀ predicted by the lateral law (linear in strain)."""
         return 1.0 + self.lateral.get("width_strain_per_strain", 0.0) * np.asarray(strain)
@@ -293,6 +307,7 @@ class Law:
             "excluded": self.excluded,
             "vf0": self.vf0,
             "monotone": self.monotone,
+            "rupture": self.rupture,
         }
 
     def to_json(self, path=None):
@@ -317,7 +332,7 @@ class Law:
                    cross_validation=d["cross_validation"], held_out=d["held_out"],
                    provenance=d["provenance"], lateral=d.get("lateral", {}),
                    excluded=d.get("excluded", {}), vf0=d.get("vf0", {}),
-                   monotone=d.get("monotone", True))
+                   monotone=d.get("monotone", True), rupture=d.get("rupture", {}))
 
     @classmethod
     def from_json(cls, text_or_path):
@@ -533,7 +548,40 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
                              "by plate compression; multiscale-tow check --shear-ratio "
                              "overrides it")
     law.monotone = check_monotone(law, data, train)
+    law.rupture = fit_rupture(data, law.regressors)
     return law
+
+
+def fit_rupture(data, reg):
+    """Coating rupture strain as a log-linear function of the factors.
+
+    Points whose coating did not rupture within the cube's strains are censored
+    (rupture beyond the last strain): they are counted, not fitted. Needs more ruptured
+    points than coefficients; the fit error is the RMS of the log residuals (≈ relative).
+    """
+    e = data.rupture
+    if e is None:
+        return {}
+    done = np.isfinite(e) & (e > 0)
+    out = {"model": "log-linear in the factors, like the law's parameters",
+           "points_ruptured": int(done.sum()), "points_censored": int((~done).sum()),
+           "censored_means": f"no rupture up to strain {float(data.strain.max()):g}",
+           "coefficients": None}
+    if done.sum() <= reg_size(reg):
+        out["note"] = "too few ruptured points to fit"
+        return out
+    X = reg.matrix({n: data.factors[done, j] for j, n in enumerate(data.names)},
+                   int(done.sum()))
+    y = np.log(e[done])
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    res = y - X @ coef
+    out.update(coefficients=coef.tolist(), rms_log_error=float(np.sqrt(np.mean(res ** 2))),
+               max_log_error=float(np.abs(res).max()))
+    return out
+
+
+def reg_size(reg):
+    return 1 + len(reg.names)
 
 
 def check_monotone(law, data, idx):

@@ -71,7 +71,8 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             if rep.converged:
                 broken = _rupture(scene, model, prob, u)
                 if broken is not None and np.isnan(rupture_strain):
-                    rupture_strain = t_try
+                    rupture_strain = _rupture_strain(scene, model, prob, u_saved, u,
+                                                     t_done, t_try)
                 if broken is not None and scene.coating.on_rupture == "break":
                     prob.rods = prob.rods.take(~broken)
                     u[:] = u_saved
@@ -240,6 +241,17 @@ def _rupture(scene, model, prob, u):
     eps = model.rod_terms(prob.rods, u.reshape(-1, 2))[5]
     over = scene.coating.modulus * eps > strength
     return over if over.any() else None
+
+
+def _rupture_strain(scene, model, prob, u0, u1, t0, t1):
+    """Strain where the largest coating stress reaches the strength: linear
+    interpolation between the last state below it (u0 at t0) and the first above."""
+    E = scene.coating.modulus
+    s0 = E * max(float(model.rod_terms(prob.rods, u0.reshape(-1, 2))[5].max()), 0.0)
+    s1 = E * float(model.rod_terms(prob.rods, u1.reshape(-1, 2))[5].max())
+    if not s1 > s0 or t1 <= t0:
+        return t1
+    return float(t0 + (scene.coating.strength - s0) / (s1 - s0) * (t1 - t0))
 
 
 def _requested_stop(scene, rec):

@@ -221,3 +221,41 @@ def test_core_target_is_a_material_law_of_the_square_lattice():
     assert p1 / e1 == pytest.approx(k * n / (n - 0.5), rel=0.03)
     with pytest.raises(LawError, match="target"):
         prepare(cube, target="bogus")
+
+
+def test_rupture_strain_is_a_law_output(tmp_path):
+    """A cube whose coating ruptures: the law carries a regression of the rupture
+    strain on the factors that reproduces the cube's rupture strains, and survives
+    the JSON round trip; points without rupture are counted as censored."""
+    from multiscale_tow.sweep import Design, run
+    design = Design.from_toml_text("""
+kind = "grid"
+[base.tow]
+semi_axes = [0.2e-3, 0.05e-3]
+[base.coating]
+strength = 2e6
+on_rupture = "break"
+[base.loading]
+increments = 10
+[factors]
+aspect_ratio = [2.0, 2.5, 3.0, 4.0, 8.0]
+coating_thickness = [2e-6, 5e-6, 10e-6]
+""")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cube = run(design, tmp_path / "c.nc", workers=1, progress=False)
+        law = fit(cube)
+    rup = cube.coating_rupture_strain
+    assert np.isnan(rup.sel(aspect_ratio=8.0)).all() and np.isfinite(rup.sel(aspect_ratio=2.0)).all()
+    r = law.rupture
+    assert r["points_censored"] == int(np.isnan(rup).sum()) > 0
+    assert r["points_ruptured"] == int(np.isfinite(rup).sum())
+    assert r["rms_log_error"] < 0.1
+    for a in (2.0, 3.0):
+        for h in (2e-6, 10e-6):
+            pred = law.rupture_strain(aspect_ratio=a, coating_thickness=h)
+            assert pred == pytest.approx(float(rup.sel(aspect_ratio=a, coating_thickness=h)),
+                                         rel=0.15)
+    again = Law.from_json(law.to_json())
+    assert again.rupture_strain(aspect_ratio=2.0, coating_thickness=5e-6) == \
+        law.rupture_strain(aspect_ratio=2.0, coating_thickness=5e-6)

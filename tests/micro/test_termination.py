@@ -1,3 +1,4 @@
+import pytest
 """Early termination and coating rupture: recorded, and the run says why it stopped."""
 import numpy as np
 
@@ -19,9 +20,13 @@ def test_stop_at_force_stops_once_reached():
 def test_coating_rupture_strain_is_recorded_and_stops_the_run():
     free = solve(Scene.paper().replace(SMALL))
     strength = 0.5 * float(free.max_coating_stress[-1])
-    first = float(free.strain[np.argmax(free.max_coating_stress.values > strength)])
+    k = int(np.argmax(free.max_coating_stress.values > strength))
+    e, c = free.strain.values, free.max_coating_stress.values
+    # the strength is reached between increments k − 1 and k: linear interpolation
+    first = e[k - 1] + (strength - c[k - 1]) / (c[k] - c[k - 1]) * (e[k] - e[k - 1])
     ds = solve(Scene.paper().replace(dict(SMALL, **{"coating.strength": strength})))
-    assert ds.attrs["coating_rupture_strain"] == first
+    assert ds.attrs["coating_rupture_strain"] == pytest.approx(first, rel=1e-9)
+    assert e[k - 1] < ds.attrs["coating_rupture_strain"] <= e[k]
     assert ds.attrs["status"] == "stopped" and "ruptured" in ds.attrs["message"]
 
 
