@@ -63,6 +63,7 @@ class Contact:
     separation_stiffness_ratio: float = 0.1  #: k_sep / k
     tangential_stiffness_ratio: float = 0.1  #: k_t / k, elastic stick of bonded pairs (0: literal paper)
     friction: float = 0.0                    #: Coulomb μ of the other contacts (0: paper), stick stiffness k_t
+    sizing_bond: bool = True                 #: bonded pairs carry the elastic stick k_t (false: they are frictional contacts too)
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,9 @@ print(micro_figures(ds, model, OUT))
 # the x = 0 column held by the symmetry plane carries the load) reproducibly in
 # increments and tolerance, but the full tow collapses: that force measures the
 # symmetry constraint, not the tow. The default (0.1 k) converges everywhere with a
-# positive definite tangent. Stick stiffness, packing and symmetry compared:
+# positive definite tangent. Coulomb friction alone (no sizing bond, μ = 0.3, stick
+# 0.1 k) also carries the lattice (see `friction_and_stability` for μ and the
+# random packing). Stick stiffness, friction, packing and symmetry compared:
 
 # %%
 variants = {
@@ -61,6 +63,8 @@ variants = {
                                             "solver.method": "minimise",
                                             "solver.max_iterations": 100,
                                             "tow.symmetry": "full"},
+    "literal paper + Coulomb friction μ=0.3": {"contact.sizing_bond": False,
+                                               "contact.friction": 0.3},
     "full tow": {"tow.symmetry": "full"},
     "hexagonal packing": {"tow.packing": "hexagonal"},
     "random Vf 0.6 (full)": {"tow.packing": "random", "tow.symmetry": "full"},

@@ -11,6 +11,7 @@ CASES = [
     ("design_sweep", ["factors.png", "heatmaps.png"]),
     ("law_and_check", ["fit_curves.png", "fit_cv.png", "check.png", "law.k"]),
     ("performance", ["scaling.png", "time_vs_error.png"]),
+    ("friction_and_stability", ["friction_force.png"]),
 ]
 
 

@@ -2,7 +2,8 @@
 contact and a return mapping in the Newton loop.
 
 Every contact that is not bonded (bonded pairs carry the sizing bond's stick spring,
-``contact.tangential_stiffness_ratio``, and never slip) gets, once it has been closed
+``contact.tangential_stiffness_ratio``, and never slip; with ``contact.sizing_bond =
+false`` there is no such spring and every contact is frictional) gets, once it has been closed
 at a converged increment, an anchor ``a`` and a tangent direction ``τ`` (⊥ to the
 centre line then). In the next increments its tangential gap is ``g = (r − a)·τ``
 (``r`` the centre-to-centre vector) and its tangential force the return mapping of
@@ -67,9 +68,15 @@ class FrictionState:
         new.keys, new.anchor, new.tau = self.keys.copy(), self.anchor.copy(), self.tau.copy()
         return new
 
+    def _eligible(self, pairs):
+        """Pairs that can carry friction: all but those with the sizing bond's spring."""
+        if self.model.sizing_bond:
+            return ~pairs.bonded
+        return np.ones(pairs.size, bool)
+
     def _match(self, pairs):
         """Indices of the pairs with a history entry, and those entries."""
-        free = ~pairs.bonded
+        free = self._eligible(pairs)
         keys = pairs.keys(self.model.n)
         pos = np.searchsorted(self.keys, keys)
         pos = np.minimum(pos, max(len(self.keys) - 1, 0))
@@ -129,7 +136,7 @@ class FrictionState:
         # new contacts: closed, not bonded, without history
         r_all = pairs.sj * x[pairs.j] - x[pairs.i]
         s_all = np.linalg.norm(r_all, axis=1)
-        new = (~pairs.bonded) & (s_all < model.d)
+        new = self._eligible(pairs) & (s_all < model.d)
         new[idx] = False
         if new.any():
             keys = pairs.keys(model.n)[new]

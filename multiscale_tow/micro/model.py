@@ -84,6 +84,7 @@ class Model:
     full_count: int            # filaments of the full tow
     k_t: float = 0.0           # stick stiffness of bonded pairs [N/m per m]
     bond_gap: float = 0.0      # pairs closer than d (1 + bond_gap) are bonded
+    sizing_bond: bool = True   # bonded pairs carry the elastic stick spring k_t
 
     @property
     def n(self):
@@ -184,7 +185,7 @@ class Model:
                 kmat[:, 0, 0] += b
                 kmat[:, 1, 1] += b
             sets.append((elems, (w * dphi)[:, None] * t, kmat))
-        if self.k_t > 0 and self.bonded.size:
+        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
             bp = self.bonded
             n, slip = self.stick_terms(bp, x)
             if energy:
@@ -259,7 +260,7 @@ class Model:
                 f = (self._weights(elems, window) * dphi / np.maximum(s, 1e-12 * self.d)
                      )[:, None] * r
                 out += _dyad(f, r)
-        if self.k_t > 0 and self.bonded.size:
+        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
             bp = self.bonded
             n, slip = self.stick_terms(bp, x)
             r = bp.sj * x[bp.j] - x[bp.i]
@@ -366,7 +367,7 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
                  rod_stiffness=scene.coating.modulus * h, johnson=johnson,
                  full_count=len(full),
                  k_t=scene.contact.tangential_stiffness_ratio * k,
-                 bond_gap=bond_gap)
+                 bond_gap=bond_gap, sizing_bond=scene.contact.sizing_bond)
 
 
 def _symmetrise_edges(x, edges, d):

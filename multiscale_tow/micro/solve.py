@@ -280,7 +280,8 @@ def sensitivity(scene: Scene, ds=None, *, model: Model | None = None,
                 tolerance_factor: float = 0.01, increments_factor: int = 2,
                 threshold: float = 0.01):
     """Rerun a scene with a tighter tolerance and another increment count, and with the
-    other Newton method; report the spread of the force.
+    other Newton method (with friction: the other predictor); report the spread of
+    the force.
 
     Returns ``(spread, runs)``: ``spread`` is the largest relative difference of the
     force curve [1] between the runs (on the coarsest strain grid, by interpolation,
@@ -296,6 +297,11 @@ def sensitivity(scene: Scene, ds=None, *, model: Model | None = None,
         "more increments": {"loading.increments": scene.loading.increments * increments_factor},
         f"method {other}": {"solver.method": other},
     }
+    if scene.contact.friction > 0:
+        # friction dissipates: no energy to minimise; vary the predictor instead
+        del variants[f"method {other}"]
+        pred = "constant" if scene.solver.predictor == "secant" else "secant"
+        variants[f"predictor {pred}"] = {"solver.predictor": pred}
     runs = {"base": ds}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)

@@ -154,3 +154,22 @@ def test_friction_needs_a_stick_stiffness_and_newton():
         mt.Scene.paper().replace({"contact.friction": 0.2, "solver.method": "minimise"})
     with pytest.raises(SceneError, match="contact.friction"):
         mt.Scene.paper().replace({"contact.friction": -0.1})
+
+
+def test_friction_alone_carries_the_literal_lattice():
+    """Without the sizing bond (contact.sizing_bond = false) the frictionless square
+    lattice is the paper's mechanism and the solve fails; Coulomb friction alone makes
+    the same tow solvable, with a force curve reproducible to < 1 %."""
+    from multiscale_tow.micro.solve import sensitivity
+    base = mt.Scene.paper().replace({"tow.semi_axes": [0.2e-3, 0.05e-3],
+                                     "loading.increments": 10,
+                                     "contact.sizing_bond": False})
+    with pytest.warns(RuntimeWarning):
+        literal = mt.solve(base)
+    assert literal.attrs["status"] == "failed"
+    scene = base.replace({"contact.friction": 0.3})
+    ds = mt.solve(scene)
+    assert ds.attrs["status"] == "completed"
+    assert ds.slipping_contacts.values.max() > 0
+    spread, runs = sensitivity(scene, ds)
+    assert "predictor constant" in runs and spread < 0.01
