@@ -64,6 +64,7 @@ class Contact:
     tangential_stiffness_ratio: float = 0.1  #: k_t / k, elastic stick of bonded pairs (0: literal paper)
     friction: float = 0.0                    #: Coulomb μ of the other contacts (0: paper), stick stiffness k_t
     sizing_bond: bool = True                 #: bonded pairs carry the elastic stick k_t (false: they are frictional contacts too)
+    plate_friction: float = 0.0              #: Coulomb μ between plate and filaments (0: frictionless plate, paper)
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,7 @@ _RANGES = {
     ("contact", "separation_stiffness_ratio"): (0.0, 10.0, True),
     ("contact", "tangential_stiffness_ratio"): (0.0, 10.0, True),
     ("contact", "friction"): (0.0, 10.0, True),
+    ("contact", "plate_friction"): (0.0, 10.0, True),
     ("loading", "final_strain"): (0.0, 0.6, False),
     ("loading", "increments"): (1, 100000, True),
     ("loading", "stop_at_coating_stress"): (0.0, None, True),
@@ -260,14 +262,15 @@ class Scene:
         if a < b:
             raise SceneError(f"tow.semi_axes = [{a}, {b}]: give the width semi-axis a first "
                              "(a >= b; the plate compresses along b)")
-        if self.contact.friction > 0:
-            if self.contact.tangential_stiffness_ratio <= 0:
-                raise SceneError(f"contact.friction = {self.contact.friction} needs a stick "
-                                 "stiffness: set contact.tangential_stiffness_ratio > 0")
-            if self.solver.method != "newton":
-                raise SceneError(f"contact.friction = {self.contact.friction}: friction "
-                                 "dissipates energy, so solver.method must be 'newton' "
-                                 "(not an energy minimisation)")
+        for key in ("friction", "plate_friction"):
+            mu = getattr(self.contact, key)
+            if mu > 0 and self.contact.tangential_stiffness_ratio <= 0:
+                raise SceneError(f"contact.{key} = {mu} needs a stick stiffness: set "
+                                 "contact.tangential_stiffness_ratio > 0")
+            if mu > 0 and self.solver.method != "newton":
+                raise SceneError(f"contact.{key} = {mu}: friction dissipates energy, so "
+                                 "solver.method must be 'newton' (not an energy "
+                                 "minimisation)")
         nu_t = self.fiber.transverse_poisson_ratio
         if nu_t >= 0.5:
             raise SceneError(f"fiber.transverse_poisson_ratio = {nu_t} must be < 0.5")

@@ -17,14 +17,20 @@ they are (no tangential force in the increment a contact closes in: a lag of one
 increment, which vanishes as the increments shrink).
 
 Friction with the symmetry planes is nil by construction: a filament and its own
-mirror image never move tangentially relative to each other. The plate is
-frictionless.
+mirror image never move tangentially relative to each other.
+
+Plate friction (``contact.plate_friction``, default 0: frictionless as in the paper,
+:class:`PlateFriction`): a filament held by a plate gets the same stick spring and
+return mapping along x, its normal force being the plate's reaction on it (the
+internal force on its prescribed y dof). In slip the tangent couples its x dof to
+every dof that reaction depends on: that row of the unconstrained tangent, times
+μ sign(g).
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["coulomb", "FrictionState"]
+__all__ = ["coulomb", "FrictionState", "PlateFriction"]
 
 
 def coulomb(g, normal, mu, k_t):
@@ -155,4 +161,50 @@ class FrictionState:
             self.keys, self.anchor, self.tau = np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2))
         self.dissipation += diss
         self.sticking, self.slipping = n_stick, n_slip
+        return diss
+
+
+class PlateFriction:
+    """Coulomb friction of the filaments held by the plates (x direction)."""
+
+    def __init__(self, model, mu):
+        self.mu = float(mu)
+        self.k_t = model.k_t
+        self.anchor = np.full(model.n, np.nan)      # x at which the stick spring rests
+        self.dissipation = 0.0
+        self.sticking = 0
+        self.slipping = 0
+
+    def copy(self):
+        new = PlateFriction.__new__(PlateFriction)
+        new.__dict__.update(self.__dict__)
+        new.anchor = self.anchor.copy()
+        return new
+
+    def forces(self, x, g, held, normal_sign):
+        """Per held filament (index array): (index, f, slip, df_dg, df_dN)."""
+        idx = np.flatnonzero(held & np.isfinite(self.anchor))
+        if idx.size == 0:
+            return None
+        normal = normal_sign[idx] * g[2 * idx + 1]
+        f, slip, df_dg, df_dN = coulomb(x[idx, 0] - self.anchor[idx], normal, self.mu,
+                                        self.k_t)
+        return idx, f, slip, df_dg, df_dN, normal
+
+    def commit(self, x, g_internal, held, normal_sign, weights):
+        """After a converged increment: move slipping anchors, anchor new filaments."""
+        out = self.forces(x, g_internal, held, normal_sign)
+        diss = 0.0
+        self.sticking = self.slipping = 0
+        if out is not None:
+            idx, f, slip, *_ = out
+            dslip = (x[idx, 0] - self.anchor[idx]) - f / self.k_t
+            diss = float(np.dot(weights[idx], np.abs(f) * np.abs(dslip)))
+            self.anchor[idx[slip]] += dslip[slip]
+            self.slipping = float(weights[idx][slip].sum())
+            self.sticking = float(weights[idx][~slip].sum())
+        self.anchor[~held] = np.nan                     # released: forgotten
+        new = held & ~np.isfinite(self.anchor)
+        self.anchor[new] = x[new, 0]
+        self.dissipation += diss
         return diss

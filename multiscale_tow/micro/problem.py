@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from .friction import FrictionState
+from .friction import FrictionState, PlateFriction
 from .model import Model, Pairs
 
 
@@ -52,6 +52,8 @@ class PlateProblem:
         self.rods = model.rods
         mu = model.scene.contact.friction
         self.friction = FrictionState(model, mu) if mu > 0 else None
+        mu_p = model.scene.contact.plate_friction
+        self.plate_friction = PlateFriction(model, mu_p) if mu_p > 0 else None
         self._search_at = None
         self._pairs = None
 
@@ -114,7 +116,12 @@ class PlateProblem:
     # -- energy -------------------------------------------------------------------
     def energy(self, u):
         x = u.reshape(-1, 2)
-        return self.model.energy(x, self.pairs(x), self.rods, friction=self.friction)
+        e = self.model.energy(x, self.pairs(x), self.rods, friction=self.friction)
+        if self.plate_friction is not None:
+            out = self._plate(x, self.gradient(u, plate=False))
+            if out is not None:
+                e += float(np.sum(0.5 * out[1] ** 2 / self.plate_friction.k_t))
+        return e
 
     def evaluate(self, u, energy=True):
         """Energy, gradient (2N,) and the tangent (2N × 2N, CSC).
@@ -130,13 +137,66 @@ class PlateProblem:
         g = self.model.gradient(blocks)
         pattern = self._pattern_for(pairs, blocks)
         self.ordering = pattern.perm
-        return e, g, pattern.matrix(blocks, self.free, self.stiffness_scale)
+        if self.plate_friction is None:
+            return e, g, pattern.matrix(blocks, self.free, self.stiffness_scale)
+        K, raw = pattern.matrix(blocks, self.free, self.stiffness_scale, raw=True)
+        out = self._plate(x, g)
+        if out is None:
+            return e, g, K
+        idx, f, slip, df_dg, df_dN, _ = out
+        if energy and e is not None:
+            e += float(np.sum(0.5 * f ** 2 / self.plate_friction.k_t))
+        g = g.copy()
+        g[2 * idx] += f
+        # tangent, in the pattern's order: stick k_t on the x dof; slip: the row of
+        # the reaction's y dof (unconstrained), times μ sign(g) (∂N/∂u)
+        where = pattern.where
+        n = K.shape[0]
+        rows = [where[2 * idx]]
+        cols = [where[2 * idx]]
+        vals = [df_dg]
+        s_idx = idx[slip]
+        if s_idx.size:
+            sign = self._normal_sign()[s_idx]
+            R = raw.tocsr()[where[2 * s_idx + 1]].tocoo()
+            keep = self.free[pattern.perm[R.col]]
+            coef = (df_dN[slip] * sign)[R.row]
+            rows.append(where[2 * s_idx][R.row][keep])
+            cols.append(R.col[keep])
+            vals.append((coef * R.data)[keep])
+        S = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(n, n))
+        return e, g, (K + S).tocsc()
 
-    def gradient(self, u):
+    def gradient(self, u, plate=True):
         x = u.reshape(-1, 2)
         blocks = self.model.element_terms(x, self.pairs(x), self.rods, tangent=False,
                                           energy=False, friction=self.friction)[1]
-        return self.model.gradient(blocks)
+        g = self.model.gradient(blocks)
+        if plate and self.plate_friction is not None:
+            out = self._plate(x, g)
+            if out is not None:
+                g = g.copy()
+                g[2 * out[0]] += out[1]
+        return g
+
+    # -- plate friction ---------------------------------------------------------------
+    def _held(self):
+        """Filaments held by a plate whose x dof is free."""
+        return (self.on_top | self.on_bottom) & self.free[0::2]
+
+    def _normal_sign(self):
+        # compressive plate reaction: −g_y on the top plate, +g_y on the bottom one
+        return np.where(self.on_top, -1.0, 1.0)
+
+    def _plate(self, x, g_internal):
+        return self.plate_friction.forces(x, g_internal, self._held(), self._normal_sign())
+
+    def commit_plate_friction(self, u):
+        x = u.reshape(-1, 2)
+        g = self.gradient(u, plate=False)
+        return self.plate_friction.commit(x, g, self._held(), self._normal_sign(),
+                                          1.0 / self.model.mult)
 
     def _pattern_for(self, pairs, blocks):
         # keyed on the list objects themselves (an id() could be reused after a free)
@@ -176,6 +236,7 @@ class _Pattern:
         self.perm = reverse_cuthill_mckee(struct, symmetric_mode=True).astype(np.int64)
         where = np.empty(n_dof, dtype=np.int64)
         where[self.perm] = np.arange(n_dof)
+        self.where = where
         rows, cols = where[rows], where[cols]
         key = cols * n_dof + rows          # column-major: CSC order
         uniq, self.inv = np.unique(key, return_inverse=True)
@@ -187,13 +248,20 @@ class _Pattern:
         self.n_dof = n_dof
         self._free = None
 
-    def matrix(self, blocks, free, scale):
+    def matrix(self, blocks, free, scale, raw=False):
+        """The constrained tangent (CSC, pattern order); with ``raw`` also the
+        unconstrained one."""
         vals = np.concatenate([b[2].ravel() for b in blocks]) if blocks else np.zeros(0)
         data = np.bincount(self.inv[:self.n_entries], weights=vals, minlength=len(self.row))
+        full = data.copy() if raw else None
         if self._free is None or not np.array_equal(self._free, free):
             self._free = free.copy()
             fp = free[self.perm]
             self._drop = ~(fp[self.row] & fp[self.col])
         data[self._drop] = 0.0
         data[self.diag_pos[~free]] = scale
-        return sp.csc_matrix((data, self.row, self.indptr), shape=(self.n_dof, self.n_dof))
+        K = sp.csc_matrix((data, self.row, self.indptr), shape=(self.n_dof, self.n_dof))
+        if raw:
+            return K, sp.csc_matrix((full, self.row.copy(), self.indptr.copy()),
+                                    shape=(self.n_dof, self.n_dof))
+        return K

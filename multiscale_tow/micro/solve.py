@@ -82,6 +82,8 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 if prob.friction is not None:
                     x_now = u.reshape(-1, 2)
                     prob.friction.commit(prob.pairs(x_now), x_now)
+                if prob.plate_friction is not None:
+                    prob.commit_plate_friction(u)
                 sub += 1
                 if broken is not None:   # on_rupture = "stop"
                     failed = ("stopped", f"coating ruptured at strain {t_try:.4g}")
@@ -184,17 +186,17 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     rec["cutbacks"] = int(cutbacks)
     rec["negative_eigenvalues"] = int(rep.negative_eigenvalues)
     rec["stable"] = int(rep.negative_eigenvalues == 0) if rep.negative_eigenvalues >= 0 else -1
-    fr = prob.friction
-    if fr is not None:
-        rec["sticking_contacts"] = int(round(share * fr.sticking))
-        rec["slipping_contacts"] = int(round(share * fr.slipping))
-        rec["friction_dissipation"] = share * fr.dissipation
+    rec["sticking_contacts"] = rec["slipping_contacts"] = 0
+    rec["friction_dissipation"] = 0.0
+    for fr in (prob.friction, prob.plate_friction):    # filament and plate contacts
+        if fr is None:
+            continue
+        rec["sticking_contacts"] += int(round(share * fr.sticking))
+        rec["slipping_contacts"] += int(round(share * fr.slipping))
+        rec["friction_dissipation"] += share * fr.dissipation
         if fr.slipping > 0:
             # the tangent of a slipping contact is not symmetric: no inertia to count
             rec["stable"] = rec["negative_eigenvalues"] = -1
-    else:
-        rec["sticking_contacts"] = rec["slipping_contacts"] = 0
-        rec["friction_dissipation"] = 0.0
     rec["symmetry_deviation"] = _asymmetry(model, x)
     return rec
 

@@ -173,3 +173,91 @@ def test_friction_alone_carries_the_literal_lattice():
     assert ds.slipping_contacts.values.max() > 0
     spread, runs = sensitivity(scene, ds)
     assert "predictor constant" in runs and spread < 0.01
+
+
+# -- plate friction --------------------------------------------------------------------
+def _plate_problem(mu_p=0.3):
+    from multiscale_tow.micro.newton import NewtonOptions, newton
+    from multiscale_tow.micro.problem import PlateProblem
+    scene = mt.Scene.paper().replace({"tow.packing": "random", "tow.symmetry": "full",
+                                      "tow.semi_axes": [0.15e-3, 0.05e-3],
+                                      "contact.plate_friction": mu_p})
+    model = build_model(scene)
+    prob = PlateProblem(model)
+    u = model.X.ravel().copy()
+    opts = NewtonOptions(tolerance=1e-8, max_iterations=50)
+    for strain in (0.0, 0.005):
+        prob.set_strain(strain)
+        prob.apply_prescribed(u)
+        assert newton(prob, u, opts).converged
+        prob.commit_plate_friction(u)
+    return model, prob, u
+
+
+def test_plate_friction_sticks_below_and_slides_at_mu_n():
+    model, prob, u = _plate_problem(0.3)
+    held = np.flatnonzero(prob._held())
+    assert held.size > 0
+    x = u.reshape(-1, 2)
+    g0 = prob.gradient(u, plate=False)
+    # compressive reactions: −g_y on the top plate, +g_y on the bottom one
+    N = np.where(prob.on_top[held], -1.0, 1.0) * g0[2 * held + 1]
+    assert np.all(N > 0) and prob.on_top[held].any() and prob.on_bottom[held].any()
+    # move every held filament sideways by s: stick (force k_t s) below μN/k_t
+    for factor, sticks in ((0.5, True), (3.0, False)):
+        shift = factor * 0.3 * N / model.k_t
+        up = x.copy()
+        up[held, 0] = prob.plate_friction.anchor[held] + shift
+        out = prob._plate(up, g0)
+        idx, f, slip, *_ = out
+        np.testing.assert_array_equal(idx, held)
+        expected = model.k_t * shift if sticks else 0.3 * N
+        np.testing.assert_allclose(f, expected, rtol=1e-12)
+        assert bool(slip.any()) is not sticks
+
+
+@pytest.mark.parametrize("factor", [0.5, 3.0])
+def test_plate_friction_tangent_is_consistent(factor):
+    model, prob, u = _plate_problem(0.3)
+    held = np.flatnonzero(prob._held())
+    x = u.reshape(-1, 2).copy()
+    g0 = prob.gradient(u, plate=False)
+    N = np.where(prob.on_top[held], -1.0, 1.0) * g0[2 * held + 1]
+    x[held, 0] = prob.plate_friction.anchor[held] + factor * 0.3 * N / model.k_t
+    u = x.ravel()
+    _, g, K = prob.evaluate(u)
+    perm = prob.ordering
+    free = prob.free
+    # columns: the dofs of the held filaments and of their neighbours
+    cols = np.unique(np.concatenate([2 * held, 2 * held + 1, 2 * held + 2, 2 * held + 3]))
+    cols = cols[(cols < u.size) & free[cols]]
+    where = np.empty_like(perm)
+    where[perm] = np.arange(perm.size)
+    Kd = K.toarray()
+    h = 1e-7 * model.d
+    for c in cols:
+        up, um = u.copy(), u.copy()
+        up[c] += h
+        um[c] -= h
+        col = (prob.gradient(up) - prob.gradient(um)) / (2 * h)
+        ana = Kd[where, where[c]]                      # column c in dof order
+        rows = free
+        np.testing.assert_allclose(ana[rows], col[rows], rtol=1e-5,
+                                   atol=1e-6 * np.abs(col).max())
+
+
+def test_plate_friction_in_a_solve():
+    """A random tow under a frictional plate: converges, dissipates (never negative),
+    and μ_p = 0 is the frictionless plate bit for bit."""
+    base = mt.Scene.paper().replace({"tow.packing": "random", "tow.symmetry": "full",
+                                     "tow.semi_axes": [0.3e-3, 0.08e-3],
+                                     "loading.increments": 20})
+    ds = mt.solve(base.replace({"contact.plate_friction": 0.05}))
+    assert ds.attrs["status"] == "completed"
+    assert ds.slipping_contacts.values.max() > 0
+    d = ds.friction_dissipation.values
+    assert np.all(np.diff(d) >= 0) and d[-1] > 0
+    a = mt.solve(base)
+    b = mt.solve(base.replace({"contact.plate_friction": 0.0}))
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
