@@ -19,10 +19,13 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["run_pipeline", "ARTEFACTS"]
 
 ARTEFACTS = ("cube.nc", "law.json", "law.csv", "law.csv.json", "law.k", "law.inp",
-             "fit_curves.png", "fit_cv.png", "sweep_force.png", "material.json",
+             "fit_curves.png", "fit_cv.png", "sweep_force.png", "cross_section.png",
+             "material.json",
              "material.csv", "material.csv.json", "material.k", "material.inp", "check.nc",
              "check.png", "report.md")
 
@@ -83,6 +86,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
             paths[f"{stem}.inp"] = write_abaqus(lw, outdir / f"{stem}.inp", at)[0]
         paths["fit_curves.png"], paths["fit_cv.png"] = law_figures(law, cube, outdir)
         paths["sweep_force.png"] = sweep_figure(cube, outdir)
+        paths["cross_section.png"] = _cross_section(design, outdir)
     else:
         _log("reusing exports and plots")
         for n in exports:
@@ -105,6 +109,31 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     times["check"] = time.perf_counter() - t0
     paths["report.md"] = _report(outdir, cube, law, at, times, material, chk)
     return paths, times
+
+
+def _cross_section(design, outdir):
+    """Fig. 4 of the design's middle point: one micro solve with positions."""
+    from .micro.model import build_model
+    from .micro.solve import solve
+    from .plots import _plt, cross_section
+    points = design.points()
+    scene = design.scene(points[len(points) // 2]).replace(
+        {"output.fields": ["force", "coating", "positions"]})
+    model = build_model(scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ds = solve(scene, model=model, progress=False)
+    plt = _plt()
+    aspect = np.ptp(model.X[:, 0]) / max(np.ptp(model.X[:, 1]), model.d)
+    fig, ax = plt.subplots(figsize=(11, max(2.5, 11 / aspect + 1.2)))
+    cross_section(ds, ax, model, strain=float(ds.strain.values[-1]))
+    where = ", ".join(f"{k} = {v:g}" for k, v in points[len(points) // 2].items())
+    ax.set_title(f"{ax.get_title()}\n{where}", fontsize=9)
+    fig.tight_layout()
+    path = outdir / "cross_section.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
 
 
 def _fit_or_reuse(cube, path, key, target):
@@ -149,6 +178,7 @@ exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['ch
 | [law.k](law.k) | LS-DYNA: curves, `*DEFINE_TABLE_2D`, `*MAT_057` template (mm-s-tonne, MPa) |
 | [law.inp](law.inp) | Abaqus: `*HYPERFOAM` test data and `*USER MATERIAL` constants (SI) |
 | [sweep_force.png](sweep_force.png) | force curves of every design point |
+| [cross_section.png](cross_section.png) | Fig. 4 of the design's middle point: filaments coloured by how far they moved from a uniform compression, the coating belt |
 | [fit_curves.png](fit_curves.png) | the law against the micro curves (held-out points open) |
 | [fit_cv.png](fit_cv.png) | cross-validated error per model |
 | [material.json](material.json) | material law (core stress vs strain), the one the continuum check uses |
@@ -168,6 +198,7 @@ Model **{law.model}** fitted to the {law.target} (plate force / initial width), 
 {chr(10).join(rows)}
 
 ![force curves](sweep_force.png)
+![cross-section](cross_section.png)
 ![fit](fit_curves.png)
 ![cv](fit_cv.png)
 

@@ -39,16 +39,27 @@ def coating_curve(ds, ax):
 
 
 def cross_section(ds, ax, model, strain=0.043):
-    """Reference (grey) and deformed (blue) filaments with the coating belt (red)."""
+    """Reference (grey) and deformed filaments with the coating belt (red), coloured by
+    their rearrangement: the distance from where a uniform compression would have put
+    them, in diameters."""
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
     d = model.d
     ok = np.flatnonzero(ds.converged.values == 1)
     n = ok[np.argmin(np.abs(ds.strain.values[ok] - strain))]
     x = np.stack([ds.x.values[n], ds.y.values[n]], axis=1)
-    for pts, style in ((model.X, dict(fc="none", ec="0.7", lw=0.3)),
-                       (x, dict(fc="C0", ec="C0", alpha=0.6, lw=0.3))):
-        ax.add_collection(PatchCollection([Circle(p, d / 2) for p in pts], **style))
+    e = float(ds.strain.values[n])
+    yc = 0.0 if model.quarter else 0.5 * (model.X[:, 1].max() + model.X[:, 1].min())
+    affine = np.column_stack([model.X[:, 0], yc + (model.X[:, 1] - yc) * (1 - e)])
+    moved = np.linalg.norm(x - affine, axis=1) / d
+    ax.add_collection(PatchCollection([Circle(p, d / 2) for p in model.X], fc="none",
+                                      ec="0.7", lw=0.3))
+    coll = PatchCollection([Circle(p, d / 2) for p in x], cmap="viridis", alpha=0.8,
+                           lw=0.2, ec="k")
+    coll.set_array(moved)
+    ax.add_collection(coll)
+    ax.figure.colorbar(coll, ax=ax, shrink=0.8, pad=0.01,
+                       label="rearrangement: |x − uniform compression| / d")
     rods = model.rods
     if rods.size:
         a, b = x[rods.i], rods.sj * x[rods.j]
