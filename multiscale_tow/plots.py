@@ -59,7 +59,7 @@ def cross_section(ds, ax, model, strain=0.043):
     coll.set_array(moved)
     ax.add_collection(coll)
     ax.figure.colorbar(coll, ax=ax, shrink=0.8, pad=0.01,
-                       label="rearrangement: |x − uniform compression| / d")
+                       label="moved vs uniform [d]")
     rods = model.rods
     if rods.size:
         a, b = x[rods.i], rods.sj * x[rods.j]
@@ -72,7 +72,7 @@ def cross_section(ds, ax, model, strain=0.043):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"Fig. 4: cross-section at {100 * ds.strain.values[n]:.2f} % strain "
-                 "(grey: initial)")
+                 "(grey: initial; colour: distance from a uniform compression)")
 
 
 def micro_figures(ds, model, outdir) -> list[Path]:
