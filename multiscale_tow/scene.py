@@ -82,6 +82,7 @@ class Solver:
     max_cutbacks: int = 8                    #: halvings of an increment before giving up
     predictor: str = "secant"                #: secant | constant
     method: str = "newton"                   #: newton (nearest equilibrium) | minimise (energy descent)
+    linear_solver: str = "auto"              #: auto (qdldl if installed) | qdldl | superlu
     line_search: bool = True                 #: energy back-tracking
     stability: bool = True                   #: inertia of the tangent at each increment
 
@@ -101,6 +102,7 @@ _CHOICES = {
     ("coating", "on_rupture"): ("stop", "break"),
     ("solver", "predictor"): ("secant", "constant"),
     ("solver", "method"): ("newton", "minimise"),
+    ("solver", "linear_solver"): ("auto", "qdldl", "superlu"),
 }
 _OUTPUT_FIELDS = ("force", "coating", "positions")
 

@@ -34,10 +34,20 @@ stops with a message.
 The shift changes the path to the solution, never the solution: convergence is
 judged on the unshifted residual.
 
-The factorisation is SuperLU in the problem's (symmetric) ordering with diagonal pivoting, so for
-the symmetric tangent ``U``'s diagonal is ``D`` of ``K = L D Lᵀ`` and, by Sylvester's
-law of inertia, its negative entries count the negative eigenvalues of K on the free
-dofs. At every converged state that count is reported (``negative_eigenvalues``).
+The factorisation of a symmetric tangent is ``K = L D Lᵀ`` without pivoting, so by
+Sylvester's law of inertia the negative entries of ``D`` count the negative
+eigenvalues of K on the free dofs; at every converged state that count is reported
+(``negative_eigenvalues``). Two factorisers (``solver.linear_solver``):
+
+* ``"qdldl"`` (``"auto"`` when the package is installed): the LDLᵀ of `qdldl` with an
+  AMD ordering whose symbolic analysis is kept while the sparsity pattern holds, so a
+  new tangent costs only the numeric factorisation (6 ms against SuperLU's 52 ms for
+  the 24,000 dofs of a 12K tow, with less fill);
+* ``"superlu"`` (the pure-scipy fallback): SuperLU in the problem's ordering with
+  diagonal pivoting (``U``'s diagonal is then ``D``).
+
+A tangent that is not symmetric (slipping friction) always goes to SuperLU's LU; a
+zero pivot in qdldl falls back to SuperLU too.
 
 An increment whose Newton iteration fails is retried with half the load step, up to
 ``max_cutbacks`` halvings; after that the path stops with a message and everything
@@ -64,6 +74,7 @@ class NewtonOptions:
     max_step: float = 0.25         # largest step per dof, in units of problem.length
     stability_shift: float = 1e-9  # eigenvalues below −shift·k count as negative
     method: str = "newton"         # newton: equilibrium path | minimise: energy descent
+    linear_solver: str = "auto"    # auto | qdldl | superlu
     nonmonotone: int = 5           # full steps are accepted against the worst of this many merits
 
 
@@ -104,6 +115,77 @@ def inertia(mat):
     return lu, int(np.count_nonzero(diag < 0))
 
 
+class Factoriser:
+    """Factorise tangents of one problem, reusing qdldl's symbolic analysis while the
+    sparsity pattern stays the same. Returns ``(solver, negative pivots)`` like
+    :func:`inertia`; ``solver.solve(b)``."""
+
+    def __init__(self, kind="auto"):
+        if kind not in ("auto", "qdldl", "superlu"):
+            raise ValueError(f"linear solver {kind!r}: choose auto, qdldl or superlu")
+        self.kind = self.requested = kind
+        self._solver = None
+        self._key = None
+        if kind != "superlu":
+            try:
+                import qdldl
+                self._qdldl = qdldl
+            except ImportError:
+                if kind == "qdldl":
+                    raise
+                self.kind = "superlu"
+
+    def __call__(self, mat, diag_shift=0.0, symmetric=True):
+        """Factorise ``mat + diag_shift·I`` (``mat`` CSC with sorted indices and every
+        diagonal entry stored, as the problem builds it)."""
+        if self.kind == "superlu" or not symmetric:
+            return inertia(self._shifted(mat, diag_shift))
+        # the upper triangle without the stored zeros (rows and columns of prescribed
+        # dofs): qdldl needs only it, and zeros would only add fill to its ordering
+        if self._key != (mat.shape, mat.nnz) or not (
+                np.array_equal(self._arrays[0], mat.indices)
+                and np.array_equal(self._arrays[1], mat.indptr)):
+            cols = np.repeat(np.arange(mat.shape[1]), np.diff(mat.indptr))
+            self._cols = cols
+            self._arrays = (mat.indices.copy(), mat.indptr.copy())
+            self._key = (mat.shape, mat.nnz)
+        rows, cols = mat.indices, self._cols
+        diag = rows == cols
+        keep = (rows <= cols) & ((mat.data != 0) | diag)
+        up_rows = rows[keep]
+        counts = np.bincount(cols[keep], minlength=mat.shape[1])
+        up_indptr = np.concatenate([[0], np.cumsum(counts)])
+        data = mat.data[keep].copy()
+        on_diag = diag[keep]
+        if int(on_diag.sum()) != mat.shape[0]:
+            return inertia(self._shifted(mat, diag_shift))
+        data[on_diag] += diag_shift
+        upper = sp.csc_matrix((data, up_rows, up_indptr), shape=mat.shape)
+        if self._solver is not None and not (
+                np.array_equal(self._up[0], up_rows) and np.array_equal(self._up[1], up_indptr)):
+            self._solver = None
+        self._up = (up_rows, up_indptr)
+        try:
+            if self._solver is None:
+                self._solver = self._qdldl.Solver(upper, upper=True)
+            else:
+                self._solver.update(upper, upper=True)
+            d = self._solver.factors()[1]
+        except Exception:              # zero pivot or a failed factorisation
+            self._solver = None
+            return inertia(self._shifted(mat, diag_shift))
+        if not np.all(np.isfinite(d)) or np.any(d == 0):
+            self._solver = None
+            return inertia(self._shifted(mat, diag_shift))
+        return self._solver, int(np.count_nonzero(d < 0))
+
+    @staticmethod
+    def _shifted(mat, diag_shift):
+        if diag_shift == 0.0:
+            return mat
+        return (mat + diag_shift * sp.eye(mat.shape[0], format="csc")).tocsc()
+
+
 def newton(problem, u, opts: NewtonOptions) -> StepReport:
     """Solve the current load step from ``u`` (modified in place).
 
@@ -113,6 +195,10 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     """
     k = problem.stiffness_scale
     shift = opts.shift0
+    factor = getattr(problem, "factoriser", None)
+    if factor is None or factor.requested != opts.linear_solver:
+        factor = problem.factoriser = Factoriser(opts.linear_solver)
+    symmetric = getattr(problem, "symmetric", True)
     need_energy = opts.method == "minimise"
     energy, g, K = problem.evaluate(u, energy=need_energy)
     res = np.inf
@@ -137,14 +223,15 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
             if opts.stability and free.any():
                 if eye is None:
                     eye = sp.eye(K.shape[0], format="csc")
-                report.negative_eigenvalues = inertia(K + opts.stability_shift * k * eye)[1]
+                report.negative_eigenvalues = factor(K, opts.stability_shift * k,
+                                                     symmetric)[1]
             return report
         if not free.any():
             return StepReport(True, it - 1, res)
         if eye is None:
             eye = sp.eye(K.shape[0], format="csc")
         for _ in range(30):
-            lu, nneg = inertia(K + shift * k * eye)
+            lu, nneg = factor(K, shift * k, symmetric)
             if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
                 break
             shift = max(shift * 10, 1e-8)

@@ -54,6 +54,8 @@ class PlateProblem:
         self.friction = FrictionState(model, mu) if mu > 0 else None
         mu_p = model.scene.contact.plate_friction
         self.plate_friction = PlateFriction(model, mu_p) if mu_p > 0 else None
+        # slipping friction makes the tangent non-symmetric: LU, not LDLᵀ
+        self.symmetric = self.friction is None and self.plate_friction is None
         self._search_at = None
         self._pairs = None
 

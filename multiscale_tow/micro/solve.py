@@ -13,6 +13,8 @@ import sys
 import time
 import warnings
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..scene import Scene
@@ -40,7 +42,8 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                          max_iterations=scene.solver.max_iterations,
                          line_search=scene.solver.line_search,
                          stability=scene.solver.stability,
-                         method=scene.solver.method)
+                         method=scene.solver.method,
+                         linear_solver=scene.solver.linear_solver)
     n_inc = scene.loading.increments
     strains = np.linspace(0.0, scene.loading.final_strain, n_inc + 1)
     want_pos = "positions" in scene.output.fields
@@ -50,6 +53,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
     prob.apply_prescribed(u)
 
     status, message = "completed", "all increments converged"
+    fallbacks = []          # increments retried with SuperLU after the LDLᵀ path failed
     rupture_strain = np.nan
     bar = _progress(n_inc, progress)
     u_prev, t_prev = None, None
@@ -94,6 +98,13 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             u[:] = u_saved
             prob.restore(saved)
             cut += 1
+            if (cut > scene.solver.max_cutbacks or n == 0) and _fall_back(prob, opts):
+                # the LDLᵀ path failed: retry the increment with SuperLU (other
+                # ordering and rounding) before giving up
+                opts = replace(opts, linear_solver="superlu")
+                fallbacks.append(n)
+                cut, step = 0, target - t_done
+                continue
             if cut > scene.solver.max_cutbacks or n == 0:
                 failed = ("failed", f"increment {n} (strain {target:.4g}) did not converge "
                           f"after {cut - 1} cut-backs: {rep.message}")
@@ -124,9 +135,15 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
         bar.close()
     if status == "failed":
         warnings.warn(f"micro solve failed: {message}", RuntimeWarning, stacklevel=2)
-    return make_dataset(scene, model, strains, records, positions,
-                        status=status, message=message, rupture_strain=rupture_strain,
-                        wall_time=time.perf_counter() - t0)
+    ds = make_dataset(scene, model, strains, records, positions,
+                      status=status, message=message, rupture_strain=rupture_strain,
+                      wall_time=time.perf_counter() - t0)
+    kind = getattr(getattr(prob, "factoriser", None), "kind", "superlu")
+    ds.attrs["linear_solver"] = ("qdldl" if fallbacks or kind in ("auto", "qdldl")
+                                 else "superlu")
+    # increments that the LDLᵀ path could not solve and SuperLU then did (or not)
+    ds.attrs["superlu_fallback_increments"] = ",".join(map(str, fallbacks))
+    return ds
 
 
 def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
@@ -199,6 +216,13 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
             rec["stable"] = rec["negative_eigenvalues"] = -1
     rec["symmetry_deviation"] = _asymmetry(model, x)
     return rec
+
+
+def _fall_back(prob, opts):
+    """True when the increment was solved with qdldl (so SuperLU is left to try)."""
+    factor = getattr(prob, "factoriser", None)
+    return (opts.linear_solver != "superlu" and factor is not None
+            and factor.kind in ("auto", "qdldl"))
 
 
 def core_half_width(model):

@@ -48,3 +48,37 @@ def test_stop_at_coating_stress_records_why():
     ds = solve(Scene.paper().replace(dict(SMALL, **{"loading.stop_at_coating_stress": limit})))
     assert ds.attrs["status"] == "stopped" and "stop_at_coating_stress" in ds.attrs["message"]
     assert int(ds.converged.sum()) == 13
+
+
+def test_factorisers_agree():
+    """qdldl's LDLᵀ (the default when installed) and SuperLU (the pure-scipy fallback)
+    give the same path: same forces to round-off, same inertia everywhere."""
+    pytest.importorskip("qdldl")
+    base = Scene.paper().replace({"tow.semi_axes": [0.2e-3, 0.05e-3], "tow.symmetry": "full",
+                                  "loading.increments": 10})
+    a = solve(base.replace({"solver.linear_solver": "qdldl"}))
+    b = solve(base.replace({"solver.linear_solver": "superlu"}))
+    np.testing.assert_allclose(a.force.values, b.force.values, rtol=1e-9)
+    np.testing.assert_array_equal(a.negative_eigenvalues.values, b.negative_eigenvalues.values)
+    # the same indefinite matrices: a perturbed literal lattice (no stick stiffness)
+    from multiscale_tow.micro.model import build_model
+    from multiscale_tow.micro.newton import Factoriser, inertia
+    from multiscale_tow.micro.problem import PlateProblem
+    lit = base.replace({"contact.tangential_stiffness_ratio": 0.0})
+    model = build_model(lit)
+    prob = PlateProblem(model)
+    rng = np.random.default_rng(3)
+    fac = Factoriser("qdldl")
+    for _ in range(3):
+        u = (model.X + rng.normal(scale=0.02 * model.d, size=model.X.shape)).ravel()
+        prob.set_strain(0.01)
+        prob.apply_prescribed(u)
+        _, g, K = prob.evaluate(u)
+        shift = 1e-9 * prob.stiffness_scale
+        ref = inertia(Factoriser._shifted(K, shift))[1]
+        solver, nneg = fac(K, shift)
+        assert nneg == ref and nneg > 0
+        # and the solve is the same
+        x = solver.solve(g)
+        y = inertia(Factoriser._shifted(K, shift))[0].solve(g)
+        np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-9 * np.abs(y).max())
