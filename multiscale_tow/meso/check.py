@@ -197,7 +197,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "Conventions": "CF-1.8",
         "history": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         + " multiscale_tow.meso.check",
-        "max_relative_force_error": float(np.nanmax(max_err)) if failed < n else np.nan,
+        # unknown (NaN) as soon as one meso solve failed: never a plausible number
+        # without a converged run behind it (per-point values and meso_failed say more)
+        "max_relative_force_error": float(np.max(max_err)) if failed == 0 else np.nan,
         "mean_relative_l2_force_error": float(np.nanmean(l2)),
         "max_width_error": float(np.nanmax(w_err)),
         "points": str(points), "points_checked": n, "meso_failed": failed,
