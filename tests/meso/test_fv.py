@@ -174,3 +174,18 @@ def test_plate_on_tow_balance_and_mesh_convergence():
     # is what a plate force on a smooth mesh can give); 0.3 % off the 64-cell force
     assert d2 < 0.01 * F[2]
     assert order > 1.0, (F, order)
+
+
+def test_a_failed_meso_increment_is_reported_not_hidden():
+    """A material that breaks down (NaN stress beyond 1 % strain): the run stops with a
+    message naming the increment, the increments after it are not converged."""
+    poly, top = _quarter_tow()
+    bad = Material(lambda e: np.where(e > 0.01, np.nan, 1e11 * e),
+                   lambda e: np.where(e > 0.01, np.nan, 1e11 + 0 * e))
+    ds = compress(polygon_mesh(poly, top / 4), bad, np.linspace(0, 0.03, 7), top=top,
+                  max_cutbacks=2)
+    assert ds.attrs["status"] == "failed"
+    assert "did not converge" in ds.attrs["message"] and "increment" in ds.attrs["message"]
+    conv = ds.converged.values
+    assert conv[0] == 1 and conv[-1] == 0
+    assert np.isnan(ds.force.values[conv == 0]).all()
