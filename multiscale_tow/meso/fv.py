@@ -3,7 +3,9 @@ gradients that are exact for linear fields.
 
 FiPy's stock ``DiffusionTerm`` with a tensor coefficient lags the cross-derivative
 coupling, approximates boundary gradients and gives non-orthogonal boundary faces no
-correction; uniform-strain patch tests fail with it by 1-50 %. Here FiPy supplies the
+correction: the coupled Navier–Cauchy terms miss a uniform-strain displacement patch
+test by 1.6 % on triangles (measured by ``studies/bench_meso.py``; exact only on an
+orthogonal grid). Here FiPy supplies the
 mesh and its geometry, and the face gradient of each displacement component is built
 as a sparse operator from
 
