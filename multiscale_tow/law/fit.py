@@ -84,6 +84,18 @@ MESO_SHEAR_RATIO = 0.1   #: stated shear stiffness C66/C22 of the meso material
 SPREAD_LIMIT = 0.01   #: largest force spread of a point used in a fit
 
 
+def stack_points(cube):
+    """The cube with its design points on one dimension ``point``, and the names of
+    the factors (the grid's dimensions, or the coordinates of a ``sample`` design)."""
+    dims = [d for d in cube.force.dims if d != "strain"]
+    stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
+    if "sample" in dims:
+        names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
+    else:
+        names = dims
+    return stacked, names
+
+
 def prepare(cube, target="pressure", exclude_unstable=False,
             include_irreproducible=False) -> Data:
     """Flatten a cube into fit data: usable points only, with counts of the rest."""
@@ -94,12 +106,7 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     if target == "core" and "core_stress_yy" not in cube:
         raise LawError("target = 'core' needs the variable 'core_stress_yy', which this cube "
                        "does not have (it was made by an older multiscale_tow): rerun the sweep")
-    dims = [d for d in cube.force.dims if d != "strain"]
-    stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
-    if "sample" in dims:
-        names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
-    else:
-        names = dims
+    stacked, names = stack_points(cube)
     n_points = stacked.sizes["point"]
     status = stacked.status.values if "status" in stacked else np.ones(n_points)
     conv = stacked.converged.transpose("point", "strain").values.astype(int)

@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 import xarray as xr
 
-from ..law.fit import Law, LawError, ValidityWarning
+from ..law.fit import Law, ValidityWarning, stack_points
 from ..micro.model import build_model
 from ..scene import Scene
 from ..sweep.design import apply_factors
@@ -76,7 +76,7 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
 
 def select_points(law: Law, cube, points="held-out"):
     """Indices (into the stacked cube) and factor dicts of the points to check."""
-    stacked, names = _stack(cube)
+    stacked, names = stack_points(cube)
     factors = np.stack([stacked[n].values.astype(float) for n in names], axis=1) \
         if names else np.zeros((stacked.sizes["point"], 0))
     status = stacked.status.values if "status" in stacked else np.ones(len(factors))
@@ -110,16 +110,6 @@ def select_points(law: Law, cube, points="held-out"):
                          "failed in the sweep): use --points all")
     return stacked, names, [(i, {n: float(factors[i, j]) for j, n in enumerate(names)})
                             for i in chosen], set(held)
-
-
-def _stack(cube):
-    dims = [d for d in cube.force.dims if d != "strain"]
-    stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
-    if "sample" in dims:
-        names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
-    else:
-        names = dims
-    return stacked, names
 
 
 def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_ratio=None,
