@@ -3,8 +3,8 @@ finite volumes with exact-for-linear face gradients) whose material is the fitte
 and the check of that law against micro results it was not fitted on."""
 from .material import Material
 from .mesh import MeshError, polygon_mesh, quarter_outline, triangle_mesh
-from .solve import Boundary, MesoError, compress, solve_static
+from .solve import Boundary, compress, solve_static
 from .fv import build_operator
 
 __all__ = ["Material", "MeshError", "polygon_mesh", "quarter_outline", "triangle_mesh",
-           "Boundary", "MesoError", "compress", "solve_static", "build_operator"]
+           "Boundary", "compress", "solve_static", "build_operator"]

@@ -20,16 +20,12 @@ import xarray as xr
 from .fv import Operator, build_operator, voigt_strain
 from .material import Material
 
-__all__ = ["Boundary", "solve_static", "compress", "MesoError", "traction"]
+__all__ = ["Boundary", "solve_static", "compress", "traction"]
 
 _DEPS = np.array([[1.0, 0, 0, 0], [0, 0, 0, 1.0], [0, 1.0, 1.0, 0]])   # dε/dg
 
 
 ROUND_OFF = 1e-7   #: residual below which a stalled Newton solve counts as converged
-
-
-class MesoError(RuntimeError):
-    """A meso solve that cannot go on (the message says where and why)."""
 
 
 @dataclass

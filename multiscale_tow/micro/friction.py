@@ -68,12 +68,6 @@ class FrictionState:
         self.sticking = 0
         self.slipping = 0
 
-    def copy(self):
-        new = FrictionState.__new__(FrictionState)
-        new.__dict__.update(self.__dict__)
-        new.keys, new.anchor, new.tau = self.keys.copy(), self.anchor.copy(), self.tau.copy()
-        return new
-
     def _eligible(self, pairs):
         """Pairs that can carry friction: all but those with the sizing bond's spring."""
         if self.model.sizing_bond:
@@ -174,12 +168,6 @@ class PlateFriction:
         self.dissipation = 0.0
         self.sticking = 0
         self.slipping = 0
-
-    def copy(self):
-        new = PlateFriction.__new__(PlateFriction)
-        new.__dict__.update(self.__dict__)
-        new.anchor = self.anchor.copy()
-        return new
 
     def forces(self, x, g, held, normal_sign):
         """Per held filament (index array): (index, f, slip, df_dg, df_dN)."""
