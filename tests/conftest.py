@@ -1,7 +1,33 @@
+import importlib
+import os
+
 import numpy as np
 import pytest
 
 from multiscale_tow import Scene
+
+#: the independent reference libraries: in CI (MULTISCALE_TOW_REQUIRE_REFERENCES=1) a
+#: missing one fails the test instead of skipping it
+REFERENCES = ("skfem", "ansys.dyna.core", "dask", "dask.distributed", "nbclient",
+              "nbformat", "jupytext")
+
+
+def references_required():
+    return os.environ.get("MULTISCALE_TOW_REQUIRE_REFERENCES", "") not in ("", "0")
+
+
+def require(name):
+    """``pytest.importorskip(name)``, except that with
+    ``MULTISCALE_TOW_REQUIRE_REFERENCES=1`` a missing reference library (``REFERENCES``)
+    is a failure: a lean install must not silently skip the checks that matter."""
+    if references_required() and name in REFERENCES:
+        try:
+            return importlib.import_module(name)
+        except ImportError as exc:
+            pytest.fail(f"reference library {name!r} is required "
+                        f"(MULTISCALE_TOW_REQUIRE_REFERENCES=1) but cannot be imported: "
+                        f"{exc}")
+    return pytest.importorskip(name)
 
 
 @pytest.fixture
