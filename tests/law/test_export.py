@@ -304,3 +304,76 @@ def test_umat_other_components_tension_and_bad_constants(umat):
     assert out[1, 1] == 0 and out[1, 7] == pytest.approx(1e-2)
     rc, stdout, _ = umat([3.0, 10.0, 1.0, 2e6, 1.5], [[0, -0.01, 0, 0, 0, 0]])
     assert rc != 0 and "constants do not match" in stdout
+
+
+# -- refusals, the band, the header ----------------------------------------------------
+def test_factors_are_checked_before_anything_is_written(law, tmp_path):
+    with pytest.raises(ExportError, match=r"unknown factor 'aspection_ratio'.*aspect_ratio"):
+        check_at(law, dict(AT, aspection_ratio=4.0))
+    with pytest.raises(ExportError, match="fiber_modulus not given.*--at-defaults middle"):
+        check_at(law, {"aspect_ratio": 4.0})
+    with pytest.raises(ExportError, match="not a number"):
+        check_at(law, dict(AT, aspect_ratio="abc"))
+    with pytest.raises(ExportError, match="outside the law's validity"):
+        check_at(law, dict(AT, aspect_ratio=100.0))
+    with pytest.raises(ExportError, match="strain_max"):
+        check_at(law, AT, strain_max=2 * law.validity["strain"]["max"])
+    for fmt in ("csv", "lsdyna", "abaqus"):
+        with pytest.raises(ExportError):
+            export(law, fmt, tmp_path / f"x.{fmt}", [dict(AT, aspect_ratio=100.0)])
+    assert not list(tmp_path.iterdir())
+    # the middle on request, noted; extrapolation on request, noted
+    lo, hi = law.validity["fiber_modulus"]["min"], law.validity["fiber_modulus"]["max"]
+    at, notes = check_at(law, {"aspect_ratio": 4.0}, defaults="middle")
+    assert at["fiber_modulus"] == (lo + hi) / 2 and "middle" in notes[0]
+    at, notes = check_at(law, dict(AT, aspect_ratio=10.0), extrapolate=True)
+    assert at["aspect_ratio"] == 10.0 and notes[0].startswith("EXTRAPOLATED")
+    path, _ = write_csv(law, tmp_path / "e.csv", dict(AT, aspect_ratio=10.0),
+                        extrapolate=True)
+    assert "# EXTRAPOLATED: aspect_ratio = 10" in path.read_text()
+
+
+SCATTER = {"replicates": 4, "max_relative_std": 0.2, "strain": [0.0, 0.05],
+           "relative_std": [0.0, 0.2]}
+
+
+def test_band_csv_lsdyna_abaqus(tmp_path):
+    law = power_law(scatter=SCATTER)
+    path, side = write_csv(law, tmp_path / "b.csv", {}, points=3, band=True)
+    cols = read_csv_columns(path)
+    assert list(cols) == ["strain", "pressure", "stress_low", "stress_high"]
+    # at 0.025 the relative std is 0.1 (linear in strain); at 0.05 it is 0.2
+    p1, p2 = 2e6 * 0.025 ** 1.5, 22360.679774997898
+    np.testing.assert_allclose(cols["stress_low"], [0.0, 0.9 * p1, 0.8 * p2], rtol=1e-14)
+    np.testing.assert_allclose(cols["stress_high"], [0.0, 1.1 * p1, 1.2 * p2], rtol=1e-14)
+    assert json.loads(side.read_text())["scatter"]["replicates"] == 4
+    k = write_lsdyna(law, tmp_path / "b.k", [{}], points=3, band=True)[0]
+    deck = read_lsdyna(k)
+    assert sorted(deck["curves"]) == [1001, 1002, 1003]
+    np.testing.assert_allclose(deck["curves"][1002][1], [0, 0.9 * p1 * 1e-6, 0.8 * p2 * 1e-6],
+                               rtol=1e-11)
+    np.testing.assert_allclose(deck["curves"][1003][1], [0, 1.1 * p1 * 1e-6, 1.2 * p2 * 1e-6],
+                               rtol=1e-11)
+    assert [m["lcid"] for m in deck["materials"]] == [1001]       # the mean is used
+    assert "mean -/+ one seed-to-seed standard deviation" in k.read_text().replace("\n$ ", " ")
+    inp = write_abaqus(law, tmp_path / "b.inp", {}, points=3, band=True)[0]
+    assert "** band (not read by Abaqus)" in inp.read_text()
+    assert read_abaqus(inp)["uniaxial"].shape == (2, 2)            # unchanged test data
+
+
+def test_band_refused_without_scatter(tmp_path):
+    for fmt in ("csv", "lsdyna", "abaqus"):
+        with pytest.raises(ExportError, match="no 'scatter' entry"):
+            export(power_law(), fmt, tmp_path / f"x.{fmt}", [{}], band=True)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("fmt", ["csv", "lsdyna", "abaqus"])
+def test_header_says_rigid_discs_and_waviness(tmp_path, fmt):
+    note = "rigid-disc contacts: no fibre bending, expected far stiffer than a dry tow"
+    wavy = {"contact_law": "wavy", "waviness": {"amplitude": 0.3, "wavelength": 2e-3}}
+    for prov, expect in (({}, True), ({"contact_law": "linear"}, True), (wavy, False)):
+        (path, *_) = export(power_law(provenance=prov), fmt, tmp_path / f"h.{fmt}", [{}])
+        text = " ".join(ln.lstrip("#$* ") for ln in path.read_text().splitlines())
+        assert (note in text) == expect, (prov, text[:400])
+    assert "waviness: amplitude=0.3, wavelength=0.002" in text
