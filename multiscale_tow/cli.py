@@ -290,17 +290,26 @@ def build_parser():
     return parser
 
 
+#: module -> its error class that the command reports as a user error (exit status 2)
+_ERRORS = {"multiscale_tow.scene": "SceneError", "multiscale_tow.sweep.design": "DesignError",
+           "multiscale_tow.sweep.runner": "SweepError", "multiscale_tow.law.fit": "LawError",
+           "multiscale_tow.meso.check": "CheckError", "multiscale_tow.meso.mesh": "MeshError"}
+
+
+def _user_errors():
+    # only a module that is loaded can have raised its error: importing the others
+    # just to name their classes would cost a subcommand all of them (xarray, FiPy, ...)
+    return tuple(getattr(sys.modules[m], name) for m, name in _ERRORS.items()
+                 if m in sys.modules) + (FileNotFoundError,)
+
+
 def main(argv=None):
-    from .scene import SceneError
-    from .law.fit import LawError
-    from .sweep import DesignError, SweepError
-    from .meso import MeshError
-    from .meso.check import CheckError
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (SceneError, DesignError, SweepError, LawError, CheckError, MeshError,
-            FileNotFoundError) as exc:
+    except Exception as exc:
+        if not isinstance(exc, _user_errors()):
+            raise
         print(f"multiscale-tow: error: {exc}", file=sys.stderr)
         return 2
 

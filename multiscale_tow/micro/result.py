@@ -5,9 +5,12 @@ import datetime as _dt
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["make_dataset", "write_netcdf", "VARIABLES"]
 
@@ -53,6 +56,7 @@ VARIABLES = {
 
 def make_dataset(scene, model, strains, records, positions, *, status, message,
                  rupture_strain, wall_time):
+    import xarray as xr     # here, not at the top: the solve itself needs no xarray
     from .. import __version__
     n = len(strains)
     data = {}
