@@ -62,27 +62,31 @@ def _sweep(args):
     for i, msg in enumerate(failed):
         if msg:
             print(f"sweep: point {i} failed: {msg.splitlines()[0]}", file=sys.stderr)
+    return _points_status("sweep", cube, args.output)
+
+
+def _points_status(label, cube, path):
+    """0 if every design point was solved, else EXIT_FAILED_POINTS (the cube is kept)."""
+    bad = int(cube.attrs.get("points_failed", 0)) + int(cube.attrs.get("points_not_run", 0))
+    if bad:
+        print(f"{label}: {bad} design point(s) failed or not run: exit status "
+              f"{EXIT_FAILED_POINTS}; the cube {path} is kept with them", file=sys.stderr)
+        return EXIT_FAILED_POINTS
     return 0
 
 
 def _fit(args):
     import warnings
-    import xarray as xr
     from .law.fit import fit
-    with xr.open_dataset(args.cube) as cube:
-        cube = cube.load()
+    cube = open_cube(args.cube)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         law = fit(cube, model=args.model, target=args.target,
                   exclude_unstable=args.exclude_unstable,
                   include_irreproducible=args.include_irreproducible)
     law.to_json(args.output)
-    ex = law.excluded
-    print(f"fit: {ex['used']} of {ex['points']} points used ({ex['failed']} failed, "
-          f"{ex['not_converged']} not converged, {ex.get('irreproducible', 0)} not "
-          f"reproducible, {ex.get('unstable', 0)} with an indefinite "
-          f"tangent{' excluded' if args.exclude_unstable else ' kept'}); "
-          f"{len(law.held_out)} held out for the continuum check", file=sys.stderr)
+    print("fit: " + fit_counts(law, args.exclude_unstable, args.include_irreproducible),
+          file=sys.stderr)
     print(f"{'model':<12} {'CV rms rel. error':>18} {'CV max rel. error':>18}")
     for name, sc in law.cross_validation["all_models"].items():
         rms, mx = sc["rms_relative_error"], sc["max_relative_error"]
@@ -97,14 +101,31 @@ def _fit(args):
     return 0
 
 
+def fit_counts(law, exclude_unstable=False, include_irreproducible=False):
+    """"N fitted, M held out, K excluded (...)": the design points of a law, counted."""
+    ex = law.excluded
+    points, used = int(ex.get("points", 0)), int(ex.get("used", 0))
+    held = len(law.held_out)
+    why = [f"{ex.get('failed', 0)} failed", f"{ex.get('not_run', 0)} not run",
+           f"{ex.get('not_converged', 0)} not converged"]
+    if not include_irreproducible:
+        why.append(f"{ex.get('irreproducible', 0)} not reproducible")
+    if exclude_unstable:
+        why.append(f"{ex.get('unstable', 0)} with an indefinite tangent")
+    text = (f"{used - held} fitted, {held} held out, {points - used} excluded "
+            f"({', '.join(why)}) of {points} points")
+    if not exclude_unstable and ex.get("unstable", 0):
+        text += f"; {ex['unstable']} fitted or held out with an indefinite tangent"
+    if include_irreproducible and ex.get("irreproducible", 0):
+        text += f"; {ex['irreproducible']} not reproducible kept"
+    return text
+
+
 def _check(args):
-    import xarray as xr
-    from .law.fit import Law
     from .meso.check import check, summary_table
     from .micro.result import write_netcdf
-    law = Law.from_json(args.law)
-    with xr.open_dataset(args.cube) as cube:
-        cube = cube.load()
+    law = load_law(args.law)
+    cube = open_cube(args.cube)
     bar = None if args.quiet else _bar_progress("check")
     ds = check(law, cube, args.points, cells_per_thickness=args.cells_per_thickness,
                shear_ratio=args.shear_ratio, progress=bar)
@@ -133,29 +154,103 @@ def _pct(v):
     return "diverged" if v is None else f"{100 * v:.2f} %"
 
 
-def _parse_at(text, law):
+class Refused(Exception):
+    """An input refused before any work: one line, exit status 2."""
+
+
+#: exit status of ``sweep`` and ``run`` when they finished but some design points failed
+#: (or were not run); the cube is kept, the failed points are in it (status 2)
+EXIT_FAILED_POINTS = 3
+
+
+def load_law(path):
+    """The law of a JSON file, or ``Refused`` with one line saying why not."""
+    import json
+    from .law.fit import ALL_MODELS, Law, LawError
+    p = Path(path)
+    if not p.is_file():
+        raise Refused(f"law file {path}: no such file")
+    try:
+        d = json.loads(p.read_text())
+    except UnicodeDecodeError:
+        raise Refused(f"{path} is not a law file: not text (a law is JSON, written by "
+                      "multiscale-tow fit)") from None
+    except json.JSONDecodeError as exc:
+        raise Refused(f"{path} is not a law file: not JSON ({exc.msg}, line {exc.lineno}); "
+                      "a law is written by multiscale-tow fit") from None
+    if not isinstance(d, dict):
+        raise Refused(f"{path} is not a law file: JSON {type(d).__name__}, not an object")
+    try:
+        law = Law.from_dict(d)
+    except LawError as exc:
+        raise Refused(f"{path}: {exc}") from None
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise Refused(f"{path} is not a law file: {type(exc).__name__}: {exc}") from None
+    if law.model not in ALL_MODELS:
+        raise Refused(f"{path}: model {law.model!r} is unknown; a law is one of "
+                      + ", ".join(ALL_MODELS))
+    if "strain" not in law.validity or not isinstance(law.validity, dict):
+        raise Refused(f"{path} is not a law file: validity has no 'strain' range")
+    for name in law.regressors.names:
+        if name not in law.validity:
+            raise Refused(f"{path} is not a law file: factor {name!r} has no validity range")
+    if "scatter" in d and getattr(law, "scatter", None) is None:
+        law.scatter = d["scatter"]
+    return law
+
+
+def open_netcdf(path, what="netCDF file"):
+    """An xarray Dataset loaded from ``path``, or ``Refused`` with one line."""
+    import xarray as xr
+    p = Path(path)
+    if not p.is_file():
+        raise Refused(f"{what} {path}: no such file")
+    try:
+        with xr.open_dataset(p) as ds:
+            return ds.load()
+    except (OSError, ValueError, RuntimeError, KeyError, TypeError) as exc:
+        first = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
+        raise Refused(f"{path} is not a {what}: not a readable netCDF file ({first})") from None
+
+
+def open_cube(path):
+    """A sweep result cube, or ``Refused``."""
+    cube = open_netcdf(path, "result cube")
+    if "force" not in cube or "strain" not in cube.dims:
+        raise Refused(f"{path} is a netCDF file but not a multiscale_tow result cube (no "
+                      "'force' over 'strain'): make one with multiscale-tow sweep")
+    return cube
+
+
+def _parse_at(text):
+    """``NAME=VALUE,...`` as {name: float}; ``Refused`` naming the bad item."""
     at = {}
     for item in filter(None, (text or "").split(",")):
-        key, _, value = item.partition("=")
-        if not _:
-            raise SystemExit(f"multiscale-tow: error: --at expects name=value, got {item!r}")
-        at[key.strip()] = float(value)
-    for name in law.regressors.names:   # unset factors: the middle of the fitted range
-        if name not in at:
-            rng = law.validity[name]
-            at[name] = 0.5 * (rng["min"] + rng["max"])
-            print(f"export: {name} not given, using the middle of its range: {at[name]:g}",
-                  file=sys.stderr)
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise Refused(f"--at expects NAME=VALUE[,NAME=VALUE...], got {item!r}")
+        try:
+            v = float(value)
+        except ValueError:
+            raise Refused(f"--at {key}={value}: {value.strip()!r} is not a number") from None
+        if key in at:
+            raise Refused(f"--at gives {key} twice in {text!r}")
+        at[key] = v
     return at
 
 
 def _export(args):
-    from .law.export import export
-    from .law.fit import Law
-    law = Law.from_json(args.law)
-    at_list = [_parse_at(a, law) for a in (args.at or [""])]
+    from .law.export import check_at, export
+    law = load_law(args.law)
+    at_list = [_parse_at(a) for a in (args.at or [""])]
+    for at in at_list:       # refuse before anything is written; say what was assumed
+        _, notes = check_at(law, at, args.extrapolate, args.strain_max, args.at_defaults)
+        for n in notes:
+            print(f"export: {n}", file=sys.stderr)
     files = export(law, args.format, args.output, at_list, units=args.units,
-                   strain_max=args.strain_max, points=args.points, vary=args.vary)
+                   strain_max=args.strain_max, points=args.points, vary=args.vary,
+                   band=args.band, extrapolate=args.extrapolate, defaults=args.at_defaults)
     for f in files:
         print(f"export: wrote {f}", file=sys.stderr)
     return 0
@@ -165,13 +260,155 @@ def _run(args):
     import time
     from .pipeline import run_pipeline
     from .sweep import Design
-    design = Design.from_toml(args.design) if args.design else None
+    if args.design and args.design_option and args.design != args.design_option:
+        raise Refused(f"two designs given: {args.design} and --design {args.design_option}")
+    path = args.design or args.design_option
+    design = Design.from_toml(path) if path else None
     t0 = time.perf_counter()
     paths, times = run_pipeline(design, args.output, workers=args.workers,
                                 progress=not args.quiet and None)
     print(f"run: done in {time.perf_counter() - t0:.1f} s; index {paths['report.md']}",
           file=sys.stderr)
+    cube = open_cube(paths["cube.nc"])
+    return _points_status("run", cube, paths["cube.nc"])
+
+
+def _describe(args):
+    p = Path(args.file)
+    if not p.is_file():
+        raise Refused(f"{args.file}: no such file")
+    with open(p, "rb") as fh:
+        start = fh.read(64).lstrip()
+    if start[:1] == b"{":
+        print(describe_law(load_law(p), p))
+        return 0
+    ds = open_netcdf(p, "multiscale_tow file (law JSON, cube, check or micro netCDF)")
+    if "force_meso" in ds or "max_relative_force_error" in ds.attrs:
+        print(describe_check(ds, p))
+    elif "force" in ds and ("design_fingerprint" in ds.attrs or "design" in ds.attrs):
+        print(describe_cube(ds, p))
+    elif "force" in ds and "scene" in ds.attrs:
+        print(describe_micro(ds, p))
+    else:
+        raise Refused(f"{args.file} is a netCDF file but not one multiscale_tow writes "
+                      "(no sweep, check or micro attributes)")
     return 0
+
+
+def _variables(ds):
+    out = []
+    for name, var in ds.data_vars.items():
+        unit = var.attrs.get("units", "")
+        out.append(f"  {name} [{unit or '-'}] ({', '.join(var.dims)}): "
+                   f"{var.attrs.get('long_name', '')}".rstrip(": "))
+    return out
+
+
+def describe_cube(ds, path=""):
+    """A sweep cube in words: design, factors, points done/failed, variables."""
+    import numpy as np
+    from .law.fit import stack_points
+    stacked, names = stack_points(ds)
+    lines = [f"{path}: result cube ({ds.attrs.get('title', 'multiscale_tow sweep')})",
+             f"source: {ds.attrs.get('source', '?')}; history: {ds.attrs.get('history', '?')}",
+             f"design: {ds.attrs.get('design_kind', '?')}, fingerprint "
+             f"{ds.attrs.get('design_fingerprint', '?')}, {stacked.sizes['point']} points"]
+    for n in names:
+        vals = np.unique(stacked[n].values)
+        unit = ds[n].attrs.get("units", "") if n in ds else ""
+        shown = ", ".join(f"{v:g}" for v in vals[:8]) + (", ..." if vals.size > 8 else "")
+        lines.append(f"  factor {n}{f' [{unit}]' if unit else ''}: {vals.size} values "
+                     f"({shown})")
+    status = stacked.status.values.ravel() if "status" in stacked else None
+    done = int(ds.attrs.get("points_done", -1))
+    failed = int(ds.attrs.get("points_failed", -1))
+    not_run = int(ds.attrs.get("points_not_run", -1))
+    if status is not None:
+        done, failed, not_run = (int((status == 1).sum()), int((status == 2).sum()),
+                                 int((status == 0).sum()))
+    lines.append(f"points: {done} done, {failed} failed, {not_run} not run")
+    if "error_message" in stacked and failed:
+        for k, msg in enumerate(stacked.error_message.values.ravel()):
+            if msg:
+                lines.append(f"  point {k} failed: {str(msg).splitlines()[0]}")
+    strain = ds.strain.values
+    lines.append(f"strain: {strain.size} values, {strain.min():g} to {strain.max():g}")
+    lines.append("variables:")
+    return "\n".join(lines + _variables(ds))
+
+
+def describe_law(law, path=""):
+    """A law in words: model, target, validity, CV, scatter, provenance, schema."""
+    import json
+    d = json.loads(Path(path).read_text()) if path else law.to_dict()
+    cv = law.cross_validation or {}
+    lines = [f"{path}: law (schema_version {d.get('schema_version', 'none: written before 1')})",
+             f"model: {law.model} ({d.get('formula', '')}); target: {law.target}",
+             "validity: " + "; ".join(f"{k} [{v['min']:g}, {v['max']:g}]"
+                                      for k, v in law.validity.items()),
+             f"factors the law depends on: {', '.join(law.regressors.names) or '(none)'}",
+             f"cross-validation ({cv.get('scheme', '?')}): rms {_pct(cv.get('rms_relative_error'))},"
+             f" max {_pct(cv.get('max_relative_error'))}"]
+    for name, sc in (cv.get("all_models") or {}).items():
+        lines.append(f"  {name:<12} rms {_pct(sc.get('rms_relative_error')):>10} "
+                     f"max {_pct(sc.get('max_relative_error')):>10}")
+    if law.excluded:
+        lines.append("points: " + fit_counts(law))
+    sc = getattr(law, "scatter", None) or d.get("scatter")
+    if sc:
+        lines.append(f"scatter: {sc.get('replicates', '?')} replicates, largest relative "
+                     f"std {sc.get('max_relative_std', '?')}")
+    else:
+        lines.append("scatter: none (no replicates in the cube)")
+    lines.append(f"monotone: {law.monotone}")
+    prov = law.provenance or {}
+    if prov.get("contact_law") != "wavy":
+        lines.append("contacts: rigid-disc contacts: no fibre bending, expected far "
+                     "stiffer than a dry tow")
+    lines.append("provenance:")
+    for k, v in prov.items():
+        text = str(v).splitlines()
+        lines.append(f"  {k}: {text[0] if text else ''}"
+                     + (f" ... ({len(text)} lines)" if len(text) > 1 else ""))
+    return "\n".join(lines)
+
+
+def describe_check(ds, path=""):
+    """A check result in words: its errors per point and overall."""
+    from .meso.check import summary_table
+    a = ds.attrs
+    lines = [f"{path}: continuum check ({a.get('title', '')})",
+             f"law: {a.get('law_model', '?')} ({a.get('law_target', '?')}); points "
+             f"{a.get('points', '?')}, {a.get('points_checked', '?')} checked, "
+             f"{a.get('meso_failed', '?')} meso solve(s) failed",
+             f"max relative force error: {_pct(_finite(a.get('max_relative_force_error')))}; "
+             f"mean relative L2 force error: "
+             f"{_pct(_finite(a.get('mean_relative_l2_force_error')))}; max width error: "
+             f"{_pct(_finite(a.get('max_width_error')))}"]
+    try:
+        lines.append(summary_table(ds))
+    except (KeyError, AttributeError, ValueError):
+        pass
+    lines.append("variables:")
+    return "\n".join(lines + _variables(ds))
+
+
+def describe_micro(ds, path=""):
+    a = ds.attrs
+    lines = [f"{path}: micro result ({a.get('source', '')})",
+             f"status: {a.get('status', '?')}: {a.get('message', '')}",
+             f"strain: {ds.strain.size} values to {float(ds.strain.max()):g}",
+             "variables:"]
+    return "\n".join(lines + _variables(ds))
+
+
+def _finite(v):
+    import numpy as np
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return None
+    return v if np.isfinite(v) else None
 
 
 def build_parser():
@@ -222,8 +459,9 @@ def build_parser():
                        description="Fit the law models to a cube, score them by "
                                    "cross-validation over design points, and write the "
                                    "best (or the named) law as JSON.")
-    p.add_argument("cube", metavar="CUBE.nc")
-    p.add_argument("-o", "--output", default="law.json", metavar="LAW.json")
+    p.add_argument("cube", metavar="CUBE.nc", help="result cube of multiscale-tow sweep")
+    p.add_argument("-o", "--output", default="law.json", metavar="LAW.json",
+                   help="law file to write (JSON; default: law.json)")
     p.add_argument("--model", default=None,
                    choices=["power", "exponential", "toll", "spline"],
                    help="fit this model only (default: the best by CV error)")
@@ -241,18 +479,34 @@ def build_parser():
     p = sub.add_parser("export", help="write a law as a table for a forming code",
                        description="Write a fitted law as CSV (+ JSON sidecar), an LS-DYNA "
                                    "deck or an Abaqus material.")
-    p.add_argument("law", metavar="LAW.json")
-    p.add_argument("--format", required=True, choices=["csv", "lsdyna", "abaqus"])
+    p.add_argument("law", metavar="LAW.json", help="law file of multiscale-tow fit")
+    p.add_argument("--format", required=True, choices=["csv", "lsdyna", "abaqus"],
+                   help="csv (+ JSON sidecar), lsdyna (*DEFINE_CURVE + *MAT_057 per "
+                        "design point) or abaqus (*HYPERFOAM material and *USER MATERIAL "
+                        "for the shipped UMAT, two materials)")
     p.add_argument("--at", action="append", metavar="NAME=VALUE,...",
-                   help="factor values; give --at several times for an LS-DYNA table")
+                   help="the design point: a value for every factor the law depends on "
+                        "(inside its validity); give --at several times (with --vary) for "
+                        "one LS-DYNA curve and material per point")
+    p.add_argument("--at-defaults", default=None, choices=["middle"],
+                   help="middle: factors not given take the middle of their fitted range "
+                        "(without it a missing factor is an error)")
     p.add_argument("--vary", default=None, metavar="NAME",
-                   help="the factor an LS-DYNA *DEFINE_TABLE_2D runs over")
-    p.add_argument("-o", "--output", required=True, metavar="FILE")
+                   help="the factor the several --at differ in (LS-DYNA: materials in "
+                        "ascending order of it); needs --at at least twice")
+    p.add_argument("--extrapolate", action="store_true",
+                   help="allow factor values or --strain-max outside the law's validity; "
+                        "the file header says so")
+    p.add_argument("--band", action="store_true",
+                   help="also write the mean minus and plus one seed-to-seed standard "
+                        "deviation (needs a law with a 'scatter' entry)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write")
     p.add_argument("--units", default=None, choices=["SI", "mm-ms-kg", "mm-s-tonne"],
                    help="unit system (default: SI for csv/abaqus, mm-s-tonne for lsdyna)")
-    p.add_argument("--strain-max", type=float, default=None,
+    p.add_argument("--strain-max", type=float, default=None, metavar="E",
                    help="largest strain of the table (default: the law's validity)")
-    p.add_argument("--points", type=int, default=21, help="points of the table (default 21)")
+    p.add_argument("--points", type=int, default=21, metavar="N",
+                   help="points of the table (default 21)")
     p.set_defaults(func=_export)
 
     p = sub.add_parser("check", help="the fitted law in the FiPy continuum model vs micro",
@@ -266,7 +520,8 @@ def build_parser():
     p.add_argument("--points", default="held-out", metavar="held-out|all|K",
                    help="held-out (default): the points the law never saw; all: every "
                         "usable point; K: the first K held-out points")
-    p.add_argument("-o", "--output", default="check.nc", metavar="CHECK.nc")
+    p.add_argument("-o", "--output", default="check.nc", metavar="CHECK.nc",
+                   help="check result to write (netCDF; default: check.nc)")
     p.add_argument("--cells-per-thickness", type=int, default=8, metavar="N",
                    help="meso mesh size: N cells through the quarter's thickness (default 8)")
     p.add_argument("--shear-ratio", type=float, default=None, metavar="G",
@@ -280,37 +535,53 @@ def build_parser():
                                    "write the LS-DYNA, Abaqus and CSV exports and the "
                                    "plots, and an index report.md. Reruns reuse "
                                    "finished work.")
-    p.add_argument("--design", default=None, metavar="FILE",
-                   help="design file (default: the embedded default design)")
+    p.add_argument("design", nargs="?", default=None, metavar="DESIGN.toml",
+                   help="design file (TOML); default: the embedded default design")
+    p.add_argument("--design", dest="design_option", default=None, metavar="DESIGN.toml",
+                   help="the same as the positional DESIGN.toml (kept for old scripts)")
     p.add_argument("-o", "--output", default="multiscale-tow-out", metavar="DIR",
                    help="output folder (default: ./multiscale-tow-out/)")
-    p.add_argument("--workers", type=int, default=None, metavar="N")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the sweep (default: CPU count)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+
+    p = sub.add_parser("describe", help="say what a law, cube or check file holds",
+                       description="Describe a multiscale_tow file: a result cube (design, "
+                                   "factors, points done or failed, variables with units), "
+                                   "a law JSON (model, target, validity, cross-validation, "
+                                   "scatter, provenance, schema version) or a check "
+                                   "(its errors).")
+    p.add_argument("file", metavar="FILE", help="CUBE.nc, LAW.json, CHECK.nc or RESULT.nc")
+    p.set_defaults(func=_describe)
     return parser
 
 
 #: module -> its error class that the command reports as a user error (exit status 2)
 _ERRORS = {"multiscale_tow.scene": "SceneError", "multiscale_tow.sweep.design": "DesignError",
            "multiscale_tow.sweep.runner": "SweepError", "multiscale_tow.law.fit": "LawError",
-           "multiscale_tow.meso.check": "CheckError", "multiscale_tow.meso.mesh": "MeshError"}
+           "multiscale_tow.meso.check": "CheckError", "multiscale_tow.meso.mesh": "MeshError",
+           "multiscale_tow.law.export": "ExportError"}
 
 
 def _user_errors():
     # only a module that is loaded can have raised its error: importing the others
     # just to name their classes would cost a subcommand all of them (xarray, FiPy, ...)
     return tuple(getattr(sys.modules[m], name) for m, name in _ERRORS.items()
-                 if m in sys.modules) + (FileNotFoundError,)
+                 if m in sys.modules) + (FileNotFoundError, Refused)
 
 
 def main(argv=None):
+    """Exit status: 0 done; 1 a solve failed (micro, check); 2 refused (one line on
+    stderr, nothing written); 3 sweep/run finished with failed points (cube kept)."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except Exception as exc:
         if not isinstance(exc, _user_errors()):
             raise
-        print(f"multiscale-tow: error: {exc}", file=sys.stderr)
+        text = " ".join(str(exc).split()) or type(exc).__name__     # one line
+        print(f"multiscale-tow: error: {text}", file=sys.stderr)
         return 2
 
 

@@ -29,3 +29,204 @@ def test_bad_scene_exits_with_message(tmp_path):
     res = subprocess.run([sys.executable, "-m", "multiscale_tow.cli", "micro", str(scene)],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "fiber.modulus" in res.stderr
+
+
+# -- refusals: one line, exit 2, no traceback, nothing written -------------------------
+import json  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from multiscale_tow.cli import EXIT_FAILED_POINTS, build_parser, main  # noqa: E402
+from multiscale_tow.law import fit  # noqa: E402
+from tests.conftest import small_design  # noqa: E402
+from tests.law.test_law import synthetic_cube  # noqa: E402
+
+GOOD_AT = "aspect_ratio=4,fiber_modulus=3e11"
+
+
+@pytest.fixture(scope="module")
+def law_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("law") / "law.json"
+    fit(synthetic_cube("toll"), model="toll").to_json(path)
+    return path
+
+
+def _refused(capsys, argv, *words, out=None):
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2, err
+    assert len(lines) == 1 and lines[0].startswith("multiscale-tow: error: "), err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    if out is not None:
+        assert not out.exists(), f"partial output {out}"
+    return lines[0]
+
+
+def test_export_refuses_bad_factors_with_one_line(law_file, tmp_path, capsys):
+    out = tmp_path / "x.k"
+    base = ["export", str(law_file), "--format", "lsdyna", "-o", str(out)]
+    _refused(capsys, base + ["--at", "aspection_ratio=4,fiber_modulus=3e11"],
+             "aspection_ratio", "aspect_ratio, fiber_modulus", out=out)
+    _refused(capsys, base + ["--at", "aspect_ratio=abc,fiber_modulus=3e11"],
+             "'abc' is not a number", out=out)
+    _refused(capsys, base + ["--at", "aspect_ratio"], "NAME=VALUE", out=out)
+    _refused(capsys, base + ["--at", "aspect_ratio=100,fiber_modulus=3e11"],
+             "aspect_ratio = 100", "validity", "--extrapolate", out=out)
+    _refused(capsys, base + ["--at", "aspect_ratio=4"], "fiber_modulus not given",
+             "--at-defaults middle", out=out)
+    _refused(capsys, base, "not given", out=out)                          # no --at at all
+    _refused(capsys, base + ["--at", GOOD_AT, "--at", "aspect_ratio=2,fiber_modulus=3e11"],
+             "--vary", out=out)
+    _refused(capsys, base + ["--at", GOOD_AT, "--vary", "aspect_ratio"],
+             "several design points", out=out)
+    _refused(capsys, base + ["--at", GOOD_AT, "--band"], "scatter", out=out)
+    _refused(capsys, base + ["--at", GOOD_AT, "--strain-max", "0.9"], "strain_max", out=out)
+    csv = tmp_path / "x.csv"
+    _refused(capsys, ["export", str(law_file), "--format", "csv", "-o", str(csv), "--at",
+                      GOOD_AT, "--at", "aspect_ratio=2,fiber_modulus=3e11", "--vary",
+                      "aspect_ratio"], "one design point", out=csv)
+    assert not list(tmp_path.iterdir())
+
+
+def test_export_middle_and_extrapolate_on_request(law_file, tmp_path, capsys):
+    out = tmp_path / "m.csv"
+    assert main(["export", str(law_file), "--format", "csv", "-o", str(out), "--at",
+                 "aspect_ratio=4", "--at-defaults", "middle"]) == 0
+    law = json.loads(law_file.read_text())
+    lo, hi = (law["validity"]["fiber_modulus"][k] for k in ("min", "max"))
+    assert f"fiber_modulus not given: the middle of its fitted range, {(lo + hi) / 2:g}" \
+        in out.read_text()
+    out = tmp_path / "e.k"
+    assert main(["export", str(law_file), "--format", "lsdyna", "-o", str(out), "--at",
+                 "aspect_ratio=10,fiber_modulus=3e11", "--extrapolate"]) == 0
+    assert "EXTRAPOLATED: aspect_ratio = 10" in out.read_text()
+    assert "EXTRAPOLATED" in capsys.readouterr().err
+
+
+def test_lsdyna_cli_ascending_materials(law_file, tmp_path):
+    out = tmp_path / "t.k"
+    assert main(["export", str(law_file), "--format", "lsdyna", "-o", str(out),
+                 "--at", "aspect_ratio=8,fiber_modulus=3e11",
+                 "--at", "aspect_ratio=2,fiber_modulus=3e11", "--vary", "aspect_ratio"]) == 0
+    titles = [ln for ln in out.read_text().splitlines() if ln.startswith("tow aspect_ratio")]
+    assert titles[0].startswith("tow aspect_ratio=2 ") and titles[1].startswith(
+        "tow aspect_ratio=8 ")
+
+
+def test_bad_files_are_refused_with_one_line(law_file, tmp_path, capsys):
+    text = tmp_path / "notes.txt"
+    text.write_text("this is not a law\n")
+    out = tmp_path / "o.csv"
+    _refused(capsys, ["export", str(text), "--format", "csv", "--at", GOOD_AT, "-o",
+                      str(out)], "not JSON", out=out)
+    partial = tmp_path / "partial.json"
+    partial.write_text(json.dumps({"model": "toll", "validity": {}}))
+    _refused(capsys, ["export", str(partial), "--format", "csv", "--at", GOOD_AT, "-o",
+                      str(out)], "missing keys", out=out)
+    broken = json.loads(law_file.read_text())
+    del broken["parameters"]["regressors"]
+    partial.write_text(json.dumps(broken))
+    _refused(capsys, ["export", str(partial), "--format", "csv", "--at", GOOD_AT, "-o",
+                      str(out)], "not a law file", out=out)
+    newer = json.loads(law_file.read_text())
+    newer["schema_version"] = 99
+    partial.write_text(json.dumps(newer))
+    _refused(capsys, ["export", str(partial), "--format", "csv", "--at", GOOD_AT, "-o",
+                      str(out)], "schema_version 99", out=out)
+    law_out = tmp_path / "law.json"
+    _refused(capsys, ["fit", str(text), "-o", str(law_out)], "not a result cube",
+             "netCDF", out=law_out)
+    _refused(capsys, ["fit", str(tmp_path / "missing.nc"), "-o", str(law_out)],
+             "no such file", out=law_out)
+    chk = tmp_path / "c.nc"
+    _refused(capsys, ["check", str(law_file), str(text), "-o", str(chk), "-q"],
+             "not a result cube", out=chk)
+    _refused(capsys, ["check", str(text), str(text), "-o", str(chk), "-q"], "not JSON",
+             out=chk)
+    _refused(capsys, ["describe", str(text)], "not")
+    _refused(capsys, ["run", "a.toml", "--design", "b.toml"], "two designs")
+
+
+def test_refusal_in_a_fresh_process_has_no_traceback(tmp_path):
+    bad = tmp_path / "law.json"
+    bad.write_text("{ not json")
+    res = subprocess.run([sys.executable, "-m", "multiscale_tow.cli", "export", str(bad),
+                          "--format", "csv", "--at", "a=1", "-o", str(tmp_path / "o.csv")],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert res.stderr.strip().count("\n") == 0 and "not JSON" in res.stderr
+    assert not (tmp_path / "o.csv").exists()
+
+
+# -- exit status, counts, describe, help ----------------------------------------------
+def test_sweep_with_a_failed_point_exits_3_and_keeps_the_cube(tmp_path, capsys):
+    design = tmp_path / "d.toml"
+    # aspect ratio 0.5: semi-axes smaller than the filament -> that point fails
+    design.write_text(small_design("aspect_ratio = [0.5, 2.0]", increments=2,
+                                   final_strain=0.01))
+    cube = tmp_path / "c.nc"
+    assert EXIT_FAILED_POINTS == 3
+    assert main(["sweep", str(design), "-o", str(cube), "--workers", "1", "-q"]) == 3
+    assert cube.exists() and "exit status 3" in capsys.readouterr().err
+    assert main(["describe", str(cube)]) == 0
+    text = capsys.readouterr().out
+    assert "points: 1 done, 1 failed, 0 not run" in text and "factor aspect_ratio" in text
+    assert "force [N/m]" in text
+
+
+def test_fit_prints_counts_that_add_up(tmp_path, capsys):
+    cube = synthetic_cube("toll")                  # 3 x 4 = 12 points
+    cube["status"][0, 0] = 2                        # one failed
+    cube["converged"][1, 1, 5] = 0                  # one with a non-converged increment
+    path = tmp_path / "c.nc"
+    cube.to_netcdf(path)
+    assert main(["fit", str(path), "-o", str(tmp_path / "l.json"), "--model", "toll"]) == 0
+    err = capsys.readouterr().err
+    # 12 - 2 = 10 usable; round(0.2 * 10) = 2 held out; 8 fitted
+    assert "8 fitted, 2 held out, 2 excluded (1 failed, 0 not run, 1 not converged" in err
+    assert "of 12 points" in err
+
+
+def test_describe_law_and_check(law_file, tmp_path, capsys):
+    assert main(["describe", str(law_file)]) == 0
+    out = capsys.readouterr().out
+    for words in ("schema_version 1", "model: toll", "target: pressure", "validity: strain",
+                  "cross-validation", "scatter: none", "provenance:", "rigid-disc contacts"):
+        assert words in out, words
+    d = json.loads(law_file.read_text())
+    d["scatter"] = {"replicates": 3, "max_relative_std": 0.04, "strain": [0, 0.3],
+                    "relative_std": [0, 0.04]}
+    withsc = tmp_path / "s.json"
+    withsc.write_text(json.dumps(d))
+    assert main(["describe", str(withsc)]) == 0
+    assert "scatter: 3 replicates, largest relative std 0.04" in capsys.readouterr().out
+    import xarray as xr
+    chk = xr.Dataset(
+        {"force_meso": (("point", "strain"), np.ones((2, 3)), {"units": "N/m"}),
+         "max_relative_force_error": ("point", [0.05, 0.074], {"units": "1"}),
+         "relative_l2_force_error": ("point", [0.03, 0.04], {"units": "1"}),
+         "width_error": ("point", [0.001, 0.002], {"units": "1"}),
+         "meso_wall_time": ("point", [0.3, 0.3], {"units": "s"})},
+        coords={"aspect_ratio": ("point", [2.0, 8.0]), "held_out": ("point", [True, True]),
+                "strain": [0, 0.01, 0.02]},
+        attrs={"max_relative_force_error": 0.074, "mean_relative_l2_force_error": 0.035,
+               "max_width_error": 0.002, "points": "held-out", "points_checked": 2,
+               "meso_failed": 0, "law_model": "toll", "law_target": "core"})
+    chk.to_netcdf(tmp_path / "chk.nc")
+    assert main(["describe", str(tmp_path / "chk.nc")]) == 0
+    out = capsys.readouterr().out
+    assert "max relative force error: 7.40 %" in out and "0 meso solve(s) failed" in out
+
+
+def test_every_option_has_help_and_run_takes_a_positional_design():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest}: no help"
+    assert parser.parse_args(["run", "d.toml"]).design == "d.toml"
+    assert parser.parse_args(["run", "--design", "d.toml"]).design_option == "d.toml"
+    assert parser.parse_args(["sweep", "d.toml"]).design == "d.toml"

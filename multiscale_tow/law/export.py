@@ -214,11 +214,11 @@ def _header_lines(law, at, units, notes=()):
 
 # -- CSV -------------------------------------------------------------------------------
 def write_csv(law, path, at, units="SI", strain_max=None, points=21, band=False,
-              extrapolate=False):
+              extrapolate=False, defaults=None):
     """CSV table (``strain``, ``pressure``; with ``band`` also ``stress_low`` and
     ``stress_high``) and a JSON sidecar ``<path>.json`` with the header's facts."""
     scale, sname, system = _units(units)
-    at, notes = check_at(law, at, extrapolate, strain_max)
+    at, notes = check_at(law, at, extrapolate, strain_max, defaults)
     strain, p = table(law, at, strain_max, points)
     cols = [strain, p * scale]
     names = ["strain [1]", f"pressure [{sname}]"]
@@ -287,11 +287,11 @@ def _curve(lcid, title, strain, stress):
     return out
 
 
-def _design_points(law, at_list, vary, extrapolate, strain_max):
+def _design_points(law, at_list, vary, extrapolate, strain_max, defaults=None):
     """Checked design points, in ascending order of ``vary``; their header notes."""
     if not at_list:
         raise ExportError("no design point given")
-    checked = [check_at(law, at, extrapolate, strain_max) for at in at_list]
+    checked = [check_at(law, at, extrapolate, strain_max, defaults) for at in at_list]
     if len(checked) == 1:
         if vary is not None:
             raise ExportError(f"--vary {vary} needs several design points (--at given "
@@ -315,12 +315,12 @@ def _design_points(law, at_list, vary, extrapolate, strain_max):
 
 def write_lsdyna(law, path, at_list, units="mm-s-tonne", strain_max=None, points=21,
                  vary=None, mat057=True, first_id=1000, density=FIBRE_DENSITY,
-                 modulus=None, band=False, extrapolate=False):
+                 modulus=None, band=False, extrapolate=False, defaults=None):
     """One ``*DEFINE_CURVE`` and one ``*MAT_057`` per design point (ascending in
     ``vary``); ``density`` [kg/m^3] and ``modulus`` [Pa] in SI, converted here."""
     scale, sname, system = _units(units)
     rho_scale, rho_name = DENSITY[units]
-    checked = _design_points(law, at_list, vary, extrapolate, strain_max)
+    checked = _design_points(law, at_list, vary, extrapolate, strain_max, defaults)
     n = len(checked)
     notes = [nt for _, nts in checked for nt in nts]
     notes = list(dict.fromkeys(notes))
@@ -334,6 +334,9 @@ def write_lsdyna(law, path, at_list, units="mm-s-tonne", strain_max=None, points
         notes.append(_band_note(law) + f": curves {first_id + 1 + n}.. (low) and "
                      f"{first_id + 1 + 2 * n}.. (high), not used by a material; set "
                      "LCID to one of them to bracket the result")
+    if n > 1:
+        notes += [f"MID {1 + k}, LCID {first_id + 1 + k}: {vary}={at[vary]:g}"
+                  for k, (at, _) in enumerate(checked)]
     head = _header_lines(law, checked[0][0], units, notes)
     if n > 1:
         common = [k for k in checked[0][0] if k != vary]
@@ -435,11 +438,11 @@ def _skip_comments(lines, i):
 
 # -- Abaqus ------------------------------------------------------------------------------
 def write_abaqus(law, path, at, units="SI", strain_max=None, points=21, name="TOW",
-                 order=2, band=False, extrapolate=False):
+                 order=2, band=False, extrapolate=False, defaults=None):
     """Two materials: ``<name>_HYPERFOAM`` (test data) and ``<name>_UMAT`` (the
     constants of ``multiscale_tow/data/umat_tow.f``, see ``umat_constants``)."""
     scale, sname, system = _units(units)
-    at, notes = check_at(law, at, extrapolate, strain_max)
+    at, notes = check_at(law, at, extrapolate, strain_max, defaults)
     strain, p = table(law, at, strain_max, points)
     consts, labels = umat_constants(law, at, units)
     if band:
@@ -561,7 +564,7 @@ def read_abaqus(path):
 
 
 def export(law, fmt, path, at_list, units=None, strain_max=None, points=21, vary=None,
-           band=False, extrapolate=False):
+           band=False, extrapolate=False, defaults=None):
     """Write one export; ``at_list`` is a list of design points (several only for
     ``lsdyna``, with ``vary``)."""
     if fmt not in ("csv", "lsdyna", "abaqus"):
@@ -570,7 +573,8 @@ def export(law, fmt, path, at_list, units=None, strain_max=None, points=21, vary
         _units(units)
     if fmt == "lsdyna":
         return write_lsdyna(law, path, at_list, units or "mm-s-tonne", strain_max, points,
-                            vary=vary, band=band, extrapolate=extrapolate)
+                            vary=vary, band=band, extrapolate=extrapolate,
+                            defaults=defaults)
     if len(at_list) != 1 or vary is not None:
         raise ExportError(f"--format {fmt} writes one design point: give --at once and no "
                           "--vary (several points: --format lsdyna, or one file per point)")
@@ -578,6 +582,6 @@ def export(law, fmt, path, at_list, units=None, strain_max=None, points=21, vary
         scatter_band(law, np.zeros(1))      # refuse before writing anything
     if fmt == "csv":
         return write_csv(law, path, at_list[0], units or "SI", strain_max, points,
-                         band=band, extrapolate=extrapolate)
+                         band=band, extrapolate=extrapolate, defaults=defaults)
     return write_abaqus(law, path, at_list[0], units or "SI", strain_max, points,
-                        band=band, extrapolate=extrapolate)
+                        band=band, extrapolate=extrapolate, defaults=defaults)

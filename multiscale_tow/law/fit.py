@@ -294,8 +294,10 @@ class Law:
 
     # JSON -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
+        """The law as JSON-ready data; ``schema_version`` 1 is this layout."""
         names, cols, coef, se = self.parameter_table()
         return {
+            "schema_version": 1,
             "model": self.model,
             "target": self.target,
             "formula": (MODELS[self.model].formula if self.model in MODELS else
@@ -326,6 +328,10 @@ class Law:
 
     @classmethod
     def from_dict(cls, d):
+        version = d.get("schema_version", 0)     # 0: written before the key existed
+        if not isinstance(version, int) or version > 1:
+            raise LawError(f"schema_version {version!r}: this multiscale_tow reads law files "
+                           "up to version 1 (upgrade multiscale_tow)")
         missing = {"model", "parameters", "covariance", "validity", "cross_validation",
                    "held_out", "provenance"} - set(d)
         if missing:
