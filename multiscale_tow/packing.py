@@ -57,8 +57,11 @@ def hexagonal(a, b, d, quarter=True):
     return _lattice(a, b, d, quarter, d * math.sqrt(3) / 2, 0.5)
 
 
-def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000):
+def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_gap=0.0):
     """Non-overlapping random centres at a target fibre volume fraction of the ellipse.
+
+    No two centres are closer than ``d + min_gap`` [m] (the wavy contact law asks for a
+    gap: a pair at rest in line contact would carry the full contact stiffness).
 
     Uniform random points are pushed apart (soft-disc relaxation with a growing
     diameter) until no two discs overlap. In the quarter model centres stay at least
@@ -77,7 +80,8 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000):
             p = np.abs(p)
         pts.extend(p * (ax, by))
     x = np.array(pts[:n])
-    target = d * (1 + 1e-6)
+    dmin = d + min_gap
+    target = dmin * (1 + 1e-6)
     for sweep in range(max_sweeps):
         grow = min(1.0, 0.7 + sweep / 300)
         dia = target * grow
@@ -85,8 +89,8 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000):
         if len(pairs):
             r = x[pairs[:, 1]] - x[pairs[:, 0]]
             s = np.linalg.norm(r, axis=1)
-            if grow == 1.0 and s.min() >= d:
-                return x                      # every pair at least d apart: done
+            if grow == 1.0 and s.min() >= dmin:
+                return x                      # every pair at least d + min_gap apart
             s = np.where(s > 0, s, 1e-3 * d)
             push = 0.5 * (dia - s)[:, None] * r / s[:, None] * 1.02
             for k in range(2):
@@ -159,7 +163,9 @@ def filaments(scene: Scene) -> np.ndarray:
         return square(a, b, d, quarter)
     if scene.tow.packing == "hexagonal":
         return hexagonal(a, b, d, quarter)
-    return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter)
+    # wavy contacts: no pair at rest closer than a tenth of the waviness height
+    gap = 0.1 * scene.contact.waviness_height if scene.contact.law == "wavy" else 0.0
+    return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter, min_gap=gap)
 
 
 def mirror(x, d):

@@ -59,12 +59,14 @@ class Coating:
 
 @dataclass(frozen=True)
 class Contact:
-    law: str = "linear"                      #: linear (paper eq. 1) | johnson
+    law: str = "linear"                      #: linear (paper eq. 1) | johnson | wavy
     separation_stiffness_ratio: float = 0.1  #: k_sep / k
     tangential_stiffness_ratio: float = 0.1  #: k_t / k, elastic stick of bonded pairs (0: literal paper)
     friction: float = 0.0                    #: Coulomb μ of the other contacts (0: paper), stick stiffness k_t
     sizing_bond: bool = True                 #: bonded pairs carry the elastic stick k_t (false: they are frictional contacts too)
     plate_friction: float = 0.0              #: Coulomb μ between plate and filaments (0: frictionless plate, paper)
+    waviness_height: float = 0.0             #: [m] law "wavy": the gap that bending of the fibre takes up
+    waviness_span: float = 0.0               #: [m] law "wavy": span between contacts along the fibre (at that gap)
 
 
 @dataclass(frozen=True)
@@ -98,7 +100,7 @@ _SECTIONS = {"tow": Tow, "fiber": Fiber, "coating": Coating, "contact": Contact,
 _CHOICES = {
     ("tow", "packing"): ("square", "hexagonal", "random"),
     ("tow", "symmetry"): ("quarter", "full"),
-    ("contact", "law"): ("linear", "johnson"),
+    ("contact", "law"): ("linear", "johnson", "wavy"),
     ("coating", "on_rupture"): ("stop", "break"),
     ("solver", "predictor"): ("secant", "constant"),
     ("solver", "method"): ("newton", "minimise"),
@@ -122,6 +124,8 @@ _RANGES = {
     ("contact", "tangential_stiffness_ratio"): (0.0, 10.0, True),
     ("contact", "friction"): (0.0, 10.0, True),
     ("contact", "plate_friction"): (0.0, 10.0, True),
+    ("contact", "waviness_height"): (0.0, None, True),
+    ("contact", "waviness_span"): (0.0, None, True),
     ("loading", "final_strain"): (0.0, 0.6, False),
     ("loading", "increments"): (1, 100000, True),
     ("loading", "stop_at_coating_stress"): (0.0, None, True),
@@ -273,6 +277,7 @@ class Scene:
                 raise SceneError(f"contact.{key} = {mu}: friction dissipates energy, so "
                                  "solver.method must be 'newton' (not an energy "
                                  "minimisation)")
+        self._validate_waviness()
         nu_t = self.fiber.transverse_poisson_ratio
         if nu_t >= 0.5:
             raise SceneError(f"fiber.transverse_poisson_ratio = {nu_t} must be < 0.5")
@@ -289,6 +294,29 @@ class Scene:
         if path is not None and not path.is_file():
             raise SceneError(f"tow.filaments = {self.tow.filaments!r}: file {str(path)!r} "
                              "does not exist")
+
+
+    def _validate_waviness(self):
+        c, d = self.contact, self.tow.fiber_diameter
+        h, span = c.waviness_height, c.waviness_span
+        if c.law != "wavy":
+            if h > 0 or span > 0:
+                raise SceneError(f"contact.waviness_height = {h}, contact.waviness_span = "
+                                 f"{span}: waviness needs contact.law = 'wavy' (law is "
+                                 f"{c.law!r})")
+            return
+        if not h > 0 or not span > 0:
+            raise SceneError(f"contact.law = 'wavy' needs contact.waviness_height > 0 and "
+                             f"contact.waviness_span > 0 [m] (got {h}, {span}); e.g. "
+                             f"height 0.28 d = {0.28 * d:.3g} m and span 350 × height "
+                             "(Gutowski's AS4 fit)")
+        if h > 0.5 * d:
+            raise SceneError(f"contact.waviness_height = {h} m is out of range: at most "
+                             f"half a fibre diameter ({0.5 * d} m)")
+        if span < 10 * h:
+            raise SceneError(f"contact.waviness_span = {span} m is out of range: the beam "
+                             f"law needs a slender span, at least 10 × waviness_height "
+                             f"({10 * h} m)")
 
 
 #: highest fibre volume fraction (inside the ellipse) the random packer is allowed to aim at

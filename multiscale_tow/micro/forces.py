@@ -18,12 +18,16 @@ import math
 import numpy as np
 from scipy.special import lambertw
 
-__all__ = ["linear_contact", "JohnsonContact", "coating_rod"]
+__all__ = ["linear_contact", "JohnsonContact", "WavyContact", "coating_rod"]
 
 
 #: half-width of the band, in units of d, over which the stiffness jump at s = d is
 #: rounded (see ``linear_contact``)
 KINK_BAND = 1e-6
+
+#: half-width of the rounding band of the wavy law's kink at rest, in units of the
+#: waviness height (see ``WavyContact``)
+WAVY_BAND = 1e-3
 
 
 def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
@@ -143,6 +147,111 @@ class JohnsonContact:
         # a touching pair at s = d exactly has P = 0 but an infinite log-stiffness limit;
         # give it the (finite) separation stiffness so the tangent stays bounded
         ddphi = np.where(gap == 0, self.k_sep, ddphi)
+        return phi, dphi, ddphi
+
+
+class WavyContact:
+    """Contact of two wavy fibres: bending of the fibre between contacts, then the line
+    contact (``contact.law = "wavy"``).
+
+    Gutowski's geometry (Gutowski et al. 1987, J. Compos. Mater. 21:650): a fibre is a
+    beam clamped at contact points a span ``L`` apart, with a free height ``a`` (its
+    waviness) that a load ``P`` at mid-span bends by ``δ``: ``P = 192 E I δ / L³``
+    (clamped-clamped, ``I = π d⁴/64``), and the span shortens with the height,
+    ``L = β a`` with ``β = waviness_span / waviness_height`` fixed. For a pair of
+    filaments the height is their gap ``g = s − d``; one contact per span carries, per
+    metre of tow,
+
+        f(g) = P / L = 192 E I (g₀ − g) / (β⁴ g⁴)      (0 < g < g₀),
+
+    with ``g₀`` the gap at which the pair starts to bend: ``waviness_height`` for a pair
+    that comes within it, the reference gap for a pair that starts closer (the
+    reference state is stress-free). On a square array at rest at ``g₀ =
+    waviness_height = a₀`` (spacing ``d + g``) this is exactly Gutowski's bundle law
+    ``σ = f/(d + g) = (3πE/β⁴)(√(Vf/V₀) − 1)/(√(Va/Vf) − 1)⁴`` with ``Va = π/4`` and
+    ``V₀ = Va (d/(d + a₀))²``.
+
+    The span cannot shorten without bound: once the bending stiffness reaches the
+    line-contact stiffness ``k`` the contact itself is the compliance. ``g⁴`` is
+    replaced by ``g⁴ + g_c⁴`` with ``g_c = (192 E I / (β⁴ k))^¼``, so that
+    ``K(g) = 192 E I / (β⁴ (g⁴ + g_c⁴))`` reaches ``K(0) = k`` with ``K'(0) = 0``;
+    below ``s = d`` the law continues as the linear line contact ``f = k (g₀ − g)``:
+    force and tangent are continuous at ``s = d``. For the AS4 set-up (d = 7 µm,
+    E = 234 GPa, β = 350, a₀ = 0.28 d) ``g_c`` = 0.006 d.
+
+    A pair that rests within the range (``k_sep > 0``: reference pairs) is pulled back
+    by a fuzz spring ``k_sep`` when it separates past ``g₀``. The kink at rest is
+    rounded over ``|g − g₀| < w`` (``w = 1e-3 a₀``), the force at rest kept zero;
+    the energy uses the unrounded formula (an O(w²) difference).
+
+    >>> w = WavyContact(7e-6, 234e9, 1.97e-6, 350 * 1.97e-6, k=1e11)
+    >>> g0 = np.array([1.97e-6])
+    >>> f = -w(np.array([7e-6 + 1e-6]), g0)[1][0]
+    >>> bool(abs(f - float(w.bending(1e-6)) * 0.97e-6) < 1e-12 * f)
+    True
+    """
+
+    def __init__(self, d, modulus, height, span, k, band=WAVY_BAND):
+        self.d = d
+        self.height = height
+        self.span = span
+        self.beta = span / height
+        self.k = k
+        inertia = math.pi * d ** 4 / 64
+        self.c_bend = 192.0 * modulus * inertia / self.beta ** 4    # [N m]
+        self.g_c = (self.c_bend / k) ** 0.25                        # [m]
+        self.k_rest = self.c_bend / (height ** 4 + self.g_c ** 4)   # K(a₀) [N/m²]
+        self.w = band * height
+
+    def bending(self, g):
+        """K(g) = 192 E I / (β⁴ (g⁴ + g_c⁴)) [N/m²] for gaps g [m] (k below 0)."""
+        g = np.maximum(np.asarray(g, dtype=float), 0.0)
+        return self.c_bend / (g ** 4 + self.g_c ** 4)
+
+    def rest_gap(self, s_ref):
+        """g₀ of pairs at reference distance ``s_ref`` [m]."""
+        return np.clip(s_ref - self.d, 0.0, self.height)
+
+    def _primitive(self, g):
+        # A = ∫₀^g dt/(t⁴ + c⁴), B = ∫₀^g t dt/(t⁴ + c⁴), c = g_c
+        c = self.g_c
+        x = g / c
+        r2 = math.sqrt(2.0)
+        a = (np.log((x * x + r2 * x + 1) / (x * x - r2 * x + 1)) / (4 * r2)
+             + (np.arctan(r2 * x + 1) + np.arctan(r2 * x - 1)) / (2 * r2)) / c ** 3
+        b = np.arctan(x * x) / (2 * c * c)
+        return a, b
+
+    def __call__(self, s, g0, k_sep=0.0, energy=True):
+        """(φ, φ', φ'') per pair of centre distance ``s`` and rest gap ``g0`` [m];
+        ``k_sep`` [N/m²] (per pair or one value) pulls a pair back that separates past
+        its rest gap (the paper's fuzz springs; 0 = no tension)."""
+        g = s - self.d
+        w = self.w
+        delta = g0 - g
+        # the kink at rest is rounded over |Δ| < w, with r(Δ) − r(−Δ) = Δ exactly
+        ramp = np.where(delta >= w, delta, np.where(delta > -w, (delta + w) ** 2 / (4 * w), 0.0))
+        dramp = np.clip((delta + w) / (2 * w), 0.0, 1.0)
+        gp = np.maximum(g, 0.0)
+        den = gp ** 4 + self.g_c ** 4
+        kb = self.c_bend / den
+        dkb = -4.0 * self.c_bend * gp ** 3 / (den * den)
+        k_sep = np.broadcast_to(np.asarray(k_sep, dtype=float), np.shape(s))
+        # a pair that rests here (k_sep > 0) has no force at rest: the band's offset
+        # (K(g₀) − k_sep)·w/4 is taken off as a constant force
+        k0 = self.c_bend / (np.maximum(g0, 0.0) ** 4 + self.g_c ** 4)
+        offset = np.where(k_sep > 0, (k0 - k_sep) * w / 4, 0.0)
+        # tension positive: the bending force pushes (< 0), the fuzz spring pulls
+        dphi = -kb * ramp + k_sep * (ramp - delta) + offset
+        ddphi = kb * dramp - dkb * ramp + k_sep * (1.0 - dramp)
+        if not energy:
+            return None, dphi, ddphi
+        a1, b1 = self._primitive(np.maximum(g0, 0.0))
+        a0, b0 = self._primitive(np.minimum(gp, g0))
+        phi = self.c_bend * (g0 * (a1 - a0) - (b1 - b0))
+        neg = np.minimum(g, 0.0)
+        phi = phi + self.k * (g0 * (-neg) + neg * neg / 2)
+        phi = phi + 0.5 * k_sep * np.maximum(g - g0, 0.0) ** 2 + offset * (g - g0)
         return phi, dphi, ddphi
 
 

@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from .. import packing
 from ..scene import Scene
-from .forces import JohnsonContact, coating_rod, linear_contact
+from .forces import JohnsonContact, WavyContact, coating_rod, linear_contact
 
 __all__ = ["Model", "Pairs", "build_model"]
 
@@ -85,6 +85,7 @@ class Model:
     k_t: float = 0.0           # stick stiffness of bonded pairs [N/m per m]
     bond_gap: float = 0.0      # pairs closer than d (1 + bond_gap) are bonded
     sizing_bond: bool = True   # bonded pairs carry the elastic stick spring k_t
+    wavy: WavyContact | None = None   # law "wavy": bending of wavy fibres, then contact
 
     @property
     def n(self):
@@ -124,12 +125,14 @@ class Model:
     def pair_terms(self, pairs, x, energy=True):
         r = pairs.sj * x[pairs.j] - x[pairs.i]
         s = np.sqrt(np.einsum("ij,ij->i", r, r))
-        if self.johnson is not None:
+        if self.wavy is not None:
+            phi, dphi, ddphi = self._wavy_terms(pairs, s, energy)
+        elif self.johnson is not None:
             phi, dphi, ddphi = self.johnson(s, pairs.bonded)
         else:
             phi, dphi, ddphi = linear_contact(s, self.d, self.k, self.k_sep, pairs.bonded,
                                               energy=energy)
-        if self.bond_gap > 0:
+        if self.bond_gap > 0 and self.wavy is None:
             # a bonded pair with a reference gap s0 > d: its separation spring rests at
             # s0, i.e. a constant k_sep (d − s0) is added (zero for touching pairs)
             c = np.where(pairs.bonded, self.k_sep * (self.d - np.maximum(pairs.s_ref, self.d)),
@@ -138,6 +141,21 @@ class Model:
             if energy:
                 phi = phi + c * (s - np.maximum(pairs.s_ref, self.d))
         return r, s, phi, dphi, ddphi
+
+    def _wavy_terms(self, pairs, s, energy):
+        """Wavy law for the pairs, each at rest at its reference gap (at most the height)."""
+        cache = getattr(self, "_rest_cache", None)
+        if cache is None or cache[0] is not pairs.i:
+            r0 = pairs.sj * self.X[pairs.j] - self.X[pairs.i]
+            g0 = self.wavy.rest_gap(np.sqrt(np.einsum("ij,ij->i", r0, r0)))
+            self._rest_cache = cache = (pairs.i, g0)
+        k_sep = np.where(pairs.bonded, self.k_sep, 0.0)
+        return self.wavy(s, cache[1], k_sep, energy=energy)
+
+    @property
+    def interaction_range(self):
+        """Centre distance beyond which a non-bonded pair feels nothing [m]."""
+        return self.d + (self.wavy.height if self.wavy is not None else 0.0)
 
     def rod_terms(self, rods, x, energy=True):
         r = rods.sj * x[rods.j] - x[rods.i]
@@ -336,7 +354,10 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
 
     # reference-touching pairs (separation springs), found on the full tow
     # bonded: touching to round-off, or closer than d (1 + tow.bond_gap)
-    bond_gap = scene.tow.bond_gap
+    # the wavy law needs no bond gap: neighbours within the waviness height interact.
+    # They are the pairs that carry the stick spring (the waviness entangles them).
+    wavy_law = scene.contact.law == "wavy"
+    bond_gap = scene.contact.waviness_height / d if wavy_law else scene.tow.bond_gap
     touch = cKDTree(full).query_pairs(d * (1 + max(bond_gap, 1e-9)), output_type="ndarray")
     if len(touch):
         s0 = np.linalg.norm(full[touch[:, 1]] - full[touch[:, 0]], axis=1)
@@ -362,12 +383,18 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
     else:
         rods = _empty_pairs()
     johnson = JohnsonContact(d, e, nu, k_sep) if scene.contact.law == "johnson" else None
+    wavy = (WavyContact(d, scene.fiber.modulus, scene.contact.waviness_height,
+                        scene.contact.waviness_span, k) if wavy_law else None)
     return Model(scene=scene, X=X, on_x=on_x, on_y=on_y, mult=mult, quarter=quarter,
-                 rods=rods, bonded=bonded, d=d, k=k, k_sep=k_sep,
+                 rods=rods, bonded=bonded, d=d, k=k,
                  rod_stiffness=scene.coating.modulus * h, johnson=johnson,
                  full_count=len(full),
-                 k_t=scene.contact.tangential_stiffness_ratio * k,
-                 bond_gap=bond_gap, sizing_bond=scene.contact.sizing_bond)
+                 k_t=scene.contact.tangential_stiffness_ratio * (
+                     k if wavy is None else wavy.k_rest),
+                 bond_gap=bond_gap, sizing_bond=scene.contact.sizing_bond, wavy=wavy,
+                 # the wavy law's fuzz spring is relative to its bending stiffness at rest
+                 k_sep=k_sep if wavy is None else
+                 scene.contact.separation_stiffness_ratio * wavy.k_rest)
 
 
 def _symmetrise_edges(x, edges, d):

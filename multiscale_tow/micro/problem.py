@@ -48,7 +48,9 @@ class PlateProblem:
         self.fixed_sym = np.zeros(2 * model.n, bool)
         self.fixed_sym[0::2] = model.on_x
         self.fixed_sym[1::2] = model.on_y
-        self.margin = margin * d
+        # the Verlet list holds every pair within the interaction range plus a skin
+        self.skin = margin * d
+        self.margin = self.skin + (model.interaction_range - d)
         self.rods = model.rods
         mu = model.scene.contact.friction
         self.friction = FrictionState(model, mu) if mu > 0 else None
@@ -109,7 +111,7 @@ class PlateProblem:
     def pairs(self, x):
         """Bonded pairs plus all pairs within d + margin (Verlet list, kept while valid)."""
         if (self._pairs is None or
-                np.max(np.abs(x - self._search_at)) > 0.5 * self.margin):
+                np.max(np.abs(x - self._search_at)) > 0.5 * self.skin):
             cand = self.model.candidates(x, self.model.d + self.margin)
             self._pairs = Pairs.concat([self.model.bonded, cand])
             self._search_at = x.copy()

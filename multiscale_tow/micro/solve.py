@@ -54,6 +54,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
 
     status, message = "completed", "all increments converged"
     fallbacks = []          # increments retried with SuperLU after the LDLᵀ path failed
+    switched = []           # increment from which energy descent replaced Newton's method
     rupture_strain = np.nan
     bar = _progress(n_inc, progress)
     u_prev, t_prev = None, None
@@ -105,6 +106,14 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 fallbacks.append(n)
                 cut, step = 0, target - t_done
                 continue
+            if (cut > scene.solver.max_cutbacks or n == 0) and _switch_method(prob, opts):
+                # Newton's method stalls on loose packings (an indefinite tangent,
+                # contacts that come and go): energy descent from here on, recorded
+                opts = replace(opts, method="minimise",
+                               max_iterations=max(100, 4 * opts.max_iterations))
+                switched.append(n)
+                cut, step = 0, target - t_done
+                continue
             if cut > scene.solver.max_cutbacks or n == 0:
                 failed = ("failed", f"increment {n} (strain {target:.4g}) did not converge "
                           f"after {cut - 1} cut-backs: {rep.message}")
@@ -143,6 +152,9 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                                  else "superlu")
     # increments that the LDLᵀ path could not solve and SuperLU then did (or not)
     ds.attrs["superlu_fallback_increments"] = ",".join(map(str, fallbacks))
+    # the increment from which energy descent replaced Newton's method ("" = never)
+    ds.attrs["method_switch_increment"] = ",".join(map(str, switched))
+    ds.attrs["method_used"] = opts.method
     return ds
 
 
@@ -223,6 +235,18 @@ def _fall_back(prob, opts):
     factor = getattr(prob, "factoriser", None)
     return (opts.linear_solver != "superlu" and factor is not None
             and factor.kind in ("auto", "qdldl"))
+
+
+def _switch_method(prob, opts):
+    """True when Newton's method failed on a disordered packing (random, from a file,
+    or wavy contacts) and energy descent is left to try. Not with friction (it
+    dissipates: no energy to descend), and not on a lattice, where a failure is the
+    paper's mechanism and must stay visible."""
+    t = prob.model.scene.tow
+    disordered = (t.packing == "random" or bool(t.filaments)
+                  or prob.model.wavy is not None)
+    return (disordered and opts.method == "newton" and prob.friction is None
+            and prob.plate_friction is None)
 
 
 def core_half_width(model):

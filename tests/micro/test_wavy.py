@@ -1,0 +1,141 @@
+"""The wavy-fibre contact law (contact.law = "wavy"): the pair law against beam theory,
+its own derivatives, continuity into the line contact, Gutowski's bundle law on a
+square array, and micro solves of random packings."""
+import math
+
+import numpy as np
+import pytest
+
+from multiscale_tow import Scene, SceneError, solve
+from multiscale_tow.micro.forces import WavyContact
+from multiscale_tow.sweep.design import Design
+
+D, E, BETA = 7e-6, 234e9, 350.0
+H = 0.281 * D
+K = math.pi * E / (8 * (1 - 0.2 ** 2))
+
+
+def law():
+    return WavyContact(D, E, H, BETA * H, K)
+
+
+def test_pair_force_is_a_clamped_beam_with_a_span_proportional_to_the_gap():
+    w = law()
+    g = np.array([0.05, 0.1, 0.2, 0.27]) * D
+    f = -w(D + g, np.full(4, H))[1]
+    inertia = math.pi * D ** 4 / 64
+    span = BETA * g                                   # L = β a
+    p = 192 * E * inertia * (H - g) / span ** 3       # clamped-clamped beam, load at mid-span
+    expected = p / span                               # one contact per span
+    # the cap g_c only matters close to contact: (g_c / g)^4 < 3e-4 here
+    np.testing.assert_allclose(f, expected, rtol=(w.g_c / g.min()) ** 4 + 1e-9)
+
+
+def test_energy_force_and_tangent_are_consistent():
+    w = law()
+    for g0 in (H, 0.3 * H):
+        s = D + np.linspace(-0.03 * D, 1.3 * H, 200001)
+        k_sep = 0.1 * w.k_rest
+        phi, dphi, ddphi = w(s, np.full_like(s, g0), k_sep)
+        ds = s[1] - s[0]
+        inner = slice(10, -10)
+        num_f = np.gradient(phi, ds)[inner]
+        num_k = np.gradient(dphi, ds)[inner]
+        assert np.max(np.abs(num_f - dphi[inner])) < 1e-5 * np.abs(dphi).max()
+        assert np.max(np.abs(num_k - ddphi[inner])) < 1e-4 * np.abs(ddphi).max()
+
+
+def test_force_and_tangent_are_continuous_into_the_line_contact():
+    w = law()
+    eps = 1e-9 * D
+    s = np.array([D - eps, D + eps])
+    _, dphi, ddphi = w(s, np.full(2, H))
+    assert abs(dphi[0] - dphi[1]) < 1e-6 * abs(dphi[0])
+    np.testing.assert_allclose(ddphi, K, rtol=1e-6)
+    # below contact: the linear line contact k (g0 - g)
+    s = D - np.array([0.01, 0.05]) * D
+    np.testing.assert_allclose(-w(s, np.full(2, H))[1], K * (H + np.array([0.01, 0.05]) * D),
+                               rtol=1e-12)
+
+
+def test_a_pair_out_of_range_feels_nothing_and_a_pair_at_rest_carries_no_force():
+    w = law()
+    far = np.array([D + H + 2 * w.w, D + 2 * H])
+    _, f, k = w(far, np.full(2, H))
+    assert np.all(f == 0) and np.all(k == 0)
+    g0 = np.array([0.1 * H, 0.5 * H, H])
+    _, f, k = w(D + g0, g0, 0.1 * w.k_rest)
+    # zero to round-off of the force scale K(g0)·g0
+    assert np.all(np.abs(f) < 1e-9 * w.bending(g0) * g0)
+    assert np.all(k > 0)
+
+
+@pytest.mark.parametrize("vf", [0.55, 0.6, 0.65, 0.7])
+def test_square_array_reproduces_gutowskis_bundle_law(vf):
+    w = law()
+    va = math.pi / 4                                   # square array of touching discs
+    v0 = va * (D / (D + H)) ** 2
+    g = D * (math.sqrt(va / vf) - 1)                   # gap of the square array at vf
+    f = -w(np.array([D + g]), np.array([H]))[1][0]
+    sigma = f / (D + g)                                # one pair per spacing
+    gutowski = (3 * math.pi * E / BETA ** 4 * (math.sqrt(vf / v0) - 1)
+                / (math.sqrt(va / vf) - 1) ** 4)
+    assert sigma == pytest.approx(gutowski, rel=(w.g_c / g) ** 4 * 4 + 1e-6)
+
+
+def test_scene_keys_are_validated():
+    base = Scene.paper()
+    with pytest.raises(SceneError, match="waviness_height > 0"):
+        base.replace({"contact.law": "wavy"})
+    with pytest.raises(SceneError, match="needs contact.law = 'wavy'"):
+        base.replace({"contact.waviness_height": 1e-6})
+    with pytest.raises(SceneError, match="at least 10"):
+        base.replace({"contact.law": "wavy", "contact.waviness_height": 2e-6,
+                      "contact.waviness_span": 5e-6})
+    with pytest.raises(SceneError, match="half a fibre diameter"):
+        base.replace({"contact.law": "wavy", "contact.waviness_height": 6e-6,
+                      "contact.waviness_span": 1e-3})
+
+
+def wavy_scene(**changes):
+    scene = Scene.paper().replace({
+        "tow.fiber_diameter": D, "tow.semi_axes": [0.1e-3, 0.03e-3], "tow.packing": "random",
+        "tow.volume_fraction": 0.5, "tow.symmetry": "full", "fiber.modulus": E,
+        "contact.law": "wavy", "contact.waviness_height": H,
+        "contact.waviness_span": BETA * H, "coating.thickness": 1e-6,
+        "loading.final_strain": 0.1, "loading.increments": 10})
+    return scene.replace(changes) if changes else scene
+
+
+def test_random_wavy_tow_compresses_with_a_stiffening_force():
+    ds = solve(wavy_scene())
+    assert ds.attrs["status"] == "completed", ds.attrs["message"]
+    f = ds.force.values
+    assert abs(f[0]) < 1e-9 * f[-1]                    # the reference state is stress-free
+    assert np.all(np.diff(f) > 0)
+    tangent = np.diff(f)
+    assert tangent[-1] > 1.5 * tangent[0]              # it stiffens
+    vf = ds.volume_fraction.values
+    # the packer fills the ellipse shrunk by d/2; Vf is measured on the outer ellipse
+    assert vf[0] == pytest.approx(0.5, abs=0.06) and np.all(np.diff(vf) > 0)
+    # bundle pressure scale: kPa, not the GPa of rigid discs
+    p = f[-1] / ds.width.values[-1]
+    assert 1.0 < p < 1e6
+
+
+def test_waviness_keys_are_design_factors():
+    design = Design.from_toml_text('''
+kind = "grid"
+[base.contact]
+law = "wavy"
+waviness_height = 2e-6
+waviness_span = 7e-4
+[base.tow]
+fiber_diameter = 7e-6
+[factors]
+"contact.waviness_height" = [1.5e-6, 2e-6]
+"contact.waviness_span" = [5e-4, 7e-4]
+''')
+    scenes = [design.scene(p) for p in design.points()]
+    assert {s.contact.waviness_height for s in scenes} == {1.5e-6, 2e-6}
+    assert {s.contact.waviness_span for s in scenes} == {5e-4, 7e-4}
