@@ -136,14 +136,70 @@ def test_friction_dissipates_and_converges_with_increment_size(random_tow):
     assert e2 < 0.01 * runs[40]
 
 
-def test_friction_free_run_is_the_frictionless_solver(random_tow):
-    a = mt.solve(random_tow)
-    b = mt.solve(random_tow.replace({"contact.friction": 0.0}))
+def _forced_friction(monkeypatch, contacts=True, plate=False):
+    """Make every solve carry the friction state with μ = 0 (the solver only builds it
+    for μ > 0): the friction code path runs, with nothing to transmit."""
+    from multiscale_tow.micro import problem as problem_mod
+    from multiscale_tow.micro.friction import PlateFriction
+    init = problem_mod.PlateProblem.__init__
+
+    def forced(self, model, *args, **kwargs):
+        init(self, model, *args, **kwargs)
+        if contacts:
+            self.friction = FrictionState(model, 0.0)
+        if plate:
+            self.plate_friction = PlateFriction(model, 0.0)
+        self.symmetric = self.friction is None and self.plate_friction is None
+    monkeypatch.setattr(problem_mod.PlateProblem, "__init__", forced)
+
+
+#: variables that say how the solve went, not what it found (the friction path counts
+#: its contacts as slipping and reports an unknown inertia; a different factoriser)
+_BOOKKEEPING = {"stable", "negative_eigenvalues", "sticking_contacts", "slipping_contacts",
+                "newton_iterations", "residual", "substeps", "cutbacks"}
+
+
+#: the scale a variable's round-off is measured against (near-zero components of a
+#: stress against the normal component; a symmetry deviation against the diameter)
+_SCALE_OF = {"stress_xx": "stress_yy", "stress_xy": "stress_yy",
+             "core_stress_xx": "core_stress_yy", "core_stress_xy": "core_stress_yy"}
+
+
+def _compare_physics(a, b):
     for name in a.data_vars:
-        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+        if name in _BOOKKEEPING:
+            continue
+        x, y = a[name].values, b[name].values
+        ref = a[_SCALE_OF.get(name, name)].values
+        scale = max(float(np.nanmax(np.abs(ref))), 1e-300) if ref.size else 1.0
+        if name == "symmetry_deviation":
+            scale = D
+        if name in ("contacts", "plate_contacts"):
+            # counts of pairs closer than d: a random packing has pairs touching to
+            # round-off, which either side may count; 1 % of them
+            np.testing.assert_allclose(y, x, rtol=0.01, atol=1, err_msg=name)
+            continue
+        np.testing.assert_allclose(y, x, rtol=1e-7, atol=1e-7 * scale, err_msg=name)
+
+
+def test_friction_free_run_is_the_frictionless_solver(random_tow, monkeypatch):
+    """μ = 0 through the friction code path (state, return mapping, non-symmetric
+    tangent and LU) gives the frictionless solver's answer."""
+    # a tight tolerance: the two paths iterate differently (LU against LDLᵀ), their
+    # answers agree to the solver's tolerance
+    scene = random_tow.replace({"loading.increments": 10, "solver.tolerance": 1e-10})
+    a = mt.solve(scene)
     assert (a.friction_dissipation == 0).all() and (a.slipping_contacts == 0).all()
-    c = mt.solve(random_tow.replace({"contact.friction": 0.3}))
-    assert not np.array_equal(a.force.values, c.force.values)     # friction does act
+    _forced_friction(monkeypatch)
+    b = mt.solve(scene)
+    # the path did run: its μ = 0 contacts all slide, transmitting nothing
+    assert b.slipping_contacts.values.max() > 0
+    assert (b.friction_dissipation == 0).all()
+    assert b.attrs["status"] == a.attrs["status"] == "completed"
+    _compare_physics(a, b)
+    monkeypatch.undo()
+    c = mt.solve(scene.replace({"contact.friction": 0.3}))
+    assert not np.allclose(a.force.values, c.force.values, rtol=1e-7)  # friction acts
 
 
 def test_friction_needs_a_stick_stiffness_and_newton():
@@ -247,8 +303,7 @@ def test_plate_friction_tangent_is_consistent(factor):
 
 
 def test_plate_friction_in_a_solve():
-    """A random tow under a frictional plate: converges, dissipates (never negative),
-    and μ_p = 0 is the frictionless plate bit for bit."""
+    """A random tow under a frictional plate: converges, dissipates (never negative)."""
     base = mt.Scene.paper().replace({"tow.packing": "random", "tow.symmetry": "full",
                                      "tow.semi_axes": [0.3e-3, 0.08e-3],
                                      "loading.increments": 20})
@@ -257,7 +312,22 @@ def test_plate_friction_in_a_solve():
     assert ds.slipping_contacts.values.max() > 0
     d = ds.friction_dissipation.values
     assert np.all(np.diff(d) >= 0) and d[-1] > 0
+
+def test_plate_friction_free_run_is_the_frictionless_plate(monkeypatch):
+    """μ_p = 0 through the plate-friction code path equals the frictionless plate.
+
+    On a square quarter tow: its equilibrium is unique (the symmetry plane holds the
+    rigid x translation that a frictionless full tow leaves free; a random packing has
+    loose filaments whose place no force decides)."""
+    base = mt.Scene.paper().replace({"tow.semi_axes": [0.3e-3, 0.08e-3],
+                                     "loading.increments": 10, "solver.tolerance": 1e-10})
     a = mt.solve(base)
-    b = mt.solve(base.replace({"contact.plate_friction": 0.0}))
-    for name in a.data_vars:
-        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    _forced_friction(monkeypatch, contacts=False, plate=True)
+    b = mt.solve(base)
+    assert b.slipping_contacts.values.max() > 0           # the path ran
+    assert (b.friction_dissipation == 0).all()
+    _compare_physics(a, b)
+    monkeypatch.undo()
+    c = mt.solve(base.replace({"contact.plate_friction": 0.3}))
+    with pytest.raises(AssertionError):                     # the comparison can fail
+        _compare_physics(a, c)
