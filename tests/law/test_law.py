@@ -42,6 +42,23 @@ def synthetic_cube(kind, noise=0.01, seed=0):
         coords={"aspect_ratio": AR, "fiber_modulus": EF, "strain": STRAIN})
 
 
+def usable_points(cube, spread_limit=0.01):
+    """Design points a fit may use, counted here from the cube itself: solved
+    (status 1), every increment converged, finite forces, reproducible."""
+    st = cube.status.values
+    conv = cube.converged.transpose(..., "strain").values.astype(int)
+    force = cube.force.transpose(..., "strain").values
+    ok = (st == 1) & (conv == 1).all(axis=-1) & np.isfinite(force).all(axis=-1)
+    if "force_spread" in cube:
+        ok &= ~(cube.force_spread.values > spread_limit)
+    return int(ok.sum())
+
+
+def held_out_count(n):
+    """The documented hold-out: about 20 % of the usable points, none below 5."""
+    return int(np.floor(0.2 * n + 0.5)) if n >= 5 else 0
+
+
 @pytest.mark.parametrize("kind", ["toll", "power"])
 def test_fit_recovers_the_generating_law_within_its_uncertainty(kind):
     cube = synthetic_cube(kind)
@@ -72,8 +89,9 @@ def test_fit_recovers_the_generating_law_within_its_uncertainty(kind):
 def test_held_out_points_are_reproducible_and_not_fitted():
     cube = synthetic_cube("toll")
     a, b = fit(cube, model="toll"), fit(cube, model="toll")
-    assert a.held_out == b.held_out and 1 <= len(a.held_out) <= 4
-    assert a.excluded["used"] == 12
+    n = AR.size * EF.size                      # the synthetic grid, all points solved
+    assert a.held_out == b.held_out and len(a.held_out) == held_out_count(n) == 2
+    assert a.excluded["used"] == n == usable_points(cube)
 
 
 def test_json_round_trip_is_exact_and_has_the_contract_keys(tmp_path):
@@ -128,7 +146,8 @@ def test_non_converged_points_are_excluded_and_counted():
     conv[0, 0, 5] = 0
     cube["converged"] = (cube.converged.dims, conv)
     law = fit(cube, model="toll")
-    assert law.excluded["not_converged"] == 1 and law.excluded["used"] == 11
+    assert law.excluded["not_converged"] == 1
+    assert law.excluded["used"] == AR.size * EF.size - 1 == usable_points(cube)
 
 
 def test_real_cube_from_a_sweep_gives_a_monotone_law_with_cv_errors(tmp_path):
@@ -143,7 +162,8 @@ def test_real_cube_from_a_sweep_gives_a_monotone_law_with_cv_errors(tmp_path):
     assert law.monotone
     cv = law.cross_validation
     assert np.isfinite(cv["rms_relative_error"]) and cv["max_relative_error"] >= cv["rms_relative_error"]
-    assert len(law.held_out) == 1
+    n = usable_points(cube)
+    assert law.excluded["used"] == n and len(law.held_out) == held_out_count(n)
 
 
 def test_irreproducible_points_are_left_out_unless_asked():
@@ -152,9 +172,11 @@ def test_irreproducible_points_are_left_out_unless_asked():
     spread[1, 2] = 0.05                      # this point's force depends on the algorithm
     cube["force_spread"] = (cube.status.dims, spread)
     law = fit(cube, model="toll")
-    assert law.excluded["irreproducible"] == 1 and law.excluded["used"] == 11
+    n = AR.size * EF.size
+    assert law.excluded["irreproducible"] == 1
+    assert law.excluded["used"] == n - 1 == usable_points(cube)
     kept = fit(cube, model="toll", include_irreproducible=True)
-    assert kept.excluded["used"] == 12
+    assert kept.excluded["used"] == n == usable_points(cube, spread_limit=np.inf)
 
 
 def test_the_shipped_reference_cube_gives_a_monotone_toll_law():
@@ -164,7 +186,9 @@ def test_the_shipped_reference_cube_gives_a_monotone_toll_law():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         law = fit(cube)
-    assert law.monotone and law.excluded["used"] == 36 and len(law.held_out) == 7
+    n = usable_points(cube)
+    assert law.monotone and law.excluded["used"] == n
+    assert len(law.held_out) == held_out_count(n)
     scores = law.cross_validation["all_models"]
     best = min(v["rms_relative_error"] for v in scores.values() if v["rms_relative_error"])
     assert law.cross_validation["rms_relative_error"] == best < 0.1
@@ -187,7 +211,8 @@ fiber_modulus = { min = 230e9, max = 600e9, log = true }
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         law = fit(cube, model="power")
-    assert law.regressors.names == ("fiber_modulus",) and law.excluded["used"] == 6
+    assert law.regressors.names == ("fiber_modulus",)
+    assert law.excluded["used"] == usable_points(cube)
     # the same tow with a stiffer fibre is stiffer (a power law in the modulus)
     lo, hi = law.validity["fiber_modulus"]["min"], law.validity["fiber_modulus"]["max"]
     assert law.stress(0.03, fiber_modulus=hi) > law.stress(0.03, fiber_modulus=lo)

@@ -11,6 +11,7 @@ import xarray as xr
 from multiscale_tow.cli import main
 from multiscale_tow.law.fit import fit
 from multiscale_tow.meso.check import CheckError, check
+from tests.law.test_law import held_out_count, usable_points
 
 CUBE = Path(__file__).parents[2] / "data" / "reference_cube.nc"
 
@@ -38,7 +39,9 @@ def _errors(F_meso, F_micro):
 
 
 def test_held_out_points_are_predicted(law, cube, result):
-    assert result.sizes["point"] == len(law.held_out) > 0
+    # the count from the cube itself: about 20 % of its usable points
+    n_held = held_out_count(usable_points(cube))
+    assert result.sizes["point"] == len(law.held_out) == n_held > 0
     assert bool(result.held_out.all())
     # the micro curves are the cube's, point by point
     for k in range(result.sizes["point"]):
