@@ -30,6 +30,38 @@ def require(name):
     return pytest.importorskip(name)
 
 
+def _reference_skip(report):
+    """The reference library a skipped report's importorskip could not import."""
+    if not report.skipped:
+        return None
+    text = str(report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr)
+    return next((n for n in REFERENCES if f"could not import '{n}'" in text), None)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    # tests that call pytest.importorskip directly: with the variable set, a missing
+    # reference library turns their skip into a failure
+    outcome = yield
+    report = outcome.get_result()
+    name = _reference_skip(report) if references_required() else None
+    if name is not None:
+        report.outcome = "failed"
+        report.longrepr = (f"reference library {name!r} is missing and "
+                           "MULTISCALE_TOW_REQUIRE_REFERENCES=1: install the test extras")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield
+    report = outcome.get_result()
+    name = _reference_skip(report) if references_required() else None
+    if name is not None:
+        report.outcome = "failed"
+        report.longrepr = (f"reference library {name!r} is missing and "
+                           "MULTISCALE_TOW_REQUIRE_REFERENCES=1: install the test extras")
+
+
 @pytest.fixture
 def write_csv(tmp_path):
     def _write(points, name="filaments.csv"):
