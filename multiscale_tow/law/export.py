@@ -193,16 +193,22 @@ def _band_note(law):
             f" replicates; largest relative std {sc.get('max_relative_std', '?')})")
 
 
+def _frac(v):
+    return "unknown (diverged or not cross-validated)" if v is None else f"{v:.4g}"
+
+
 def _header_lines(law, at, units, notes=()):
     _, sname, system = _units(units)
     where = ", ".join(f"{k}={v:g}" for k, v in at.items()) or "(no factors)"
     lines = [f"multiscale_tow transverse-compression law: model {law.model} "
              f"({law.target}), at {where}",
              f"units: {system}; strain [1], pressure [{sname}] (compression positive)",
-             f"cross-validated error: rms {law.cross_validation.get('rms_relative_error')}, "
-             f"max {law.cross_validation.get('max_relative_error')} (fractions)",
+             f"cross-validated error: rms {_frac(law.cross_validation.get('rms_relative_error'))}"
+             f", max {_frac(law.cross_validation.get('max_relative_error'))} (fractions)",
              "validity: " + "; ".join(f"{k} [{v['min']:g}, {v['max']:g}]"
                                       for k, v in law.validity.items())]
+    if not law.monotone:
+        lines.append("WARNING: the law is not monotone on every fitted point")
     prov = law.provenance or {}
     if prov.get("contact_law") != "wavy":
         lines.append(RIGID_DISC_NOTE)
