@@ -230,3 +230,28 @@ def test_every_option_has_help_and_run_takes_a_positional_design():
     assert parser.parse_args(["run", "d.toml"]).design == "d.toml"
     assert parser.parse_args(["run", "--design", "d.toml"]).design_option == "d.toml"
     assert parser.parse_args(["sweep", "d.toml"]).design == "d.toml"
+
+
+def test_run_exits_3_when_the_sweep_had_failed_points(tmp_path, monkeypatch, capsys):
+    """``run``'s status comes from the cube it made (the pipeline itself is stubbed:
+    its own tests run it)."""
+    import multiscale_tow.pipeline as pipeline
+    cube = synthetic_cube("toll")
+    cube.attrs.update(points_done=11, points_failed=1, points_not_run=0)
+    path = tmp_path / "cube.nc"
+    cube.to_netcdf(path)
+    seen = {}
+
+    def fake(design, outdir, workers=None, progress=None):
+        seen["design"] = design
+        return {"cube.nc": path, "report.md": tmp_path / "report.md"}, {}
+    monkeypatch.setattr(pipeline, "run_pipeline", fake)
+    design = tmp_path / "d.toml"
+    design.write_text(small_design("aspect_ratio = [2.0, 3.0]"))
+    assert main(["run", str(design), "-o", str(tmp_path), "-q"]) == EXIT_FAILED_POINTS
+    assert "1 design point(s) failed" in capsys.readouterr().err
+    assert seen["design"] is not None
+    cube.attrs.update(points_done=12, points_failed=0)
+    path.unlink()
+    cube.to_netcdf(path)
+    assert main(["run", "--design", str(design), "-o", str(tmp_path), "-q"]) == 0
