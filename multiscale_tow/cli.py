@@ -213,12 +213,18 @@ def open_netcdf(path, what="netCDF file"):
         raise Refused(f"{path} is not a {what}: not a readable netCDF file ({first})") from None
 
 
-def open_cube(path):
-    """A sweep result cube, or ``Refused``."""
+def open_cube(path, attrs=()):
+    """A sweep result cube (with the variables a fit needs and the attributes
+    ``attrs``), or ``Refused``."""
     cube = open_netcdf(path, "result cube")
     if "force" not in cube or "strain" not in cube.dims:
         raise Refused(f"{path} is a netCDF file but not a multiscale_tow result cube (no "
                       "'force' over 'strain'): make one with multiscale-tow sweep")
+    missing = [v for v in ("converged", "width", "volume_fraction") if v not in cube]
+    missing += [f"attribute {a}" for a in attrs if a not in cube.attrs]
+    if missing:
+        raise Refused(f"{path} is not a complete multiscale_tow result cube: it lacks "
+                      + ", ".join(missing))
     return cube
 
 

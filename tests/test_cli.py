@@ -255,3 +255,16 @@ def test_run_exits_3_when_the_sweep_had_failed_points(tmp_path, monkeypatch, cap
     path.unlink()
     cube.to_netcdf(path)
     assert main(["run", "--design", str(design), "-o", str(tmp_path), "-q"]) == 0
+
+
+def test_a_netcdf_that_is_not_a_cube_is_refused(tmp_path, capsys):
+    import xarray as xr
+    other = tmp_path / "other.nc"
+    xr.Dataset({"temperature": ("time", [1.0, 2.0])}).to_netcdf(other)
+    out = tmp_path / "l.json"
+    _refused(capsys, ["fit", str(other), "-o", str(out)], "not a multiscale_tow result cube",
+             out=out)
+    half = tmp_path / "half.nc"
+    synthetic_cube("toll").drop_vars("converged").to_netcdf(half)
+    _refused(capsys, ["fit", str(half), "-o", str(out)], "lacks converged", out=out)
+    _refused(capsys, ["describe", str(other)], "not one multiscale_tow writes")

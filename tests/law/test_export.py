@@ -51,6 +51,21 @@ def test_csv_round_trip(law, tmp_path, units, name):
     assert f"[{name}]" in header and side.exists()
 
 
+def test_csv_is_read_by_an_independent_parser(tmp_path):
+    pandas = require("pandas")
+    path, side = write_csv(power_law(scatter={"replicates": 2, "strain": [0, 0.05],
+                                              "relative_std": [0.1, 0.1]}),
+                           tmp_path / "p.csv", {}, units="mm-s-tonne", points=3, band=True)
+    df = pandas.read_csv(path, comment="#")
+    assert list(df.columns) == ["strain [1]", "pressure [MPa]", "stress_low [MPa]",
+                                "stress_high [MPa]"]
+    assert df["pressure [MPa]"].iloc[-1] == pytest.approx(0.022360679774997898, rel=1e-14)
+    assert df["stress_high [MPa]"].iloc[-1] == pytest.approx(1.1 * 0.022360679774997898,
+                                                             rel=1e-14)
+    meta = json.loads(side.read_text())
+    assert meta["units"]["pressure"] == "MPa" and meta["at"] == {}
+
+
 @pytest.mark.parametrize("units", list(STRESS))
 def test_csv_hand_computed_value_per_unit_system(tmp_path, units):
     path, _ = write_csv(power_law(), tmp_path / "p.csv", {}, units=units, points=3)
