@@ -149,7 +149,9 @@ class Model:
             r0 = pairs.sj * self.X[pairs.j] - self.X[pairs.i]
             g0 = self.wavy.rest_gap(np.sqrt(np.einsum("ij,ij->i", r0, r0)))
             self._rest_cache = cache = (pairs.i, g0)
-        k_sep = np.where(pairs.bonded, self.k_sep, 0.0)
+        # fuzz spring of a reference pair: a fraction (separation_stiffness_ratio) of its
+        # own bending stiffness at rest, as the paper's k_sep = 0.1 k of the contact
+        k_sep = np.where(pairs.bonded, self.k_sep * self.wavy.bending(cache[1]), 0.0)
         return self.wavy(s, cache[1], k_sep, energy=energy)
 
     @property
@@ -392,9 +394,8 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
                  k_t=scene.contact.tangential_stiffness_ratio * (
                      k if wavy is None else wavy.k_rest),
                  bond_gap=bond_gap, sizing_bond=scene.contact.sizing_bond, wavy=wavy,
-                 # the wavy law's fuzz spring is relative to its bending stiffness at rest
-                 k_sep=k_sep if wavy is None else
-                 scene.contact.separation_stiffness_ratio * wavy.k_rest)
+                 # wavy: k_sep holds the ratio; a pair's spring is that times K(g₀)
+                 k_sep=k_sep if wavy is None else scene.contact.separation_stiffness_ratio)
 
 
 def _symmetrise_edges(x, edges, d):

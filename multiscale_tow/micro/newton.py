@@ -248,6 +248,14 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         cap = opts.max_step * problem.length
         shrink = min(1.0, cap / big) if big > 0 else 1.0
         du *= shrink
+        limit = getattr(problem, "step_limit", None)
+        if limit is not None:
+            # stop the step where a free filament reaches a plate: it joins the active
+            # set there instead of being snapped back from deep past the plate
+            alpha = limit(u, du)
+            if alpha < 1.0:
+                du *= alpha
+                shrink *= alpha
         if opts.method == "minimise":
             slope = float(np.dot(g, du))
             merit0 = energy

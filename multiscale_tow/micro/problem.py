@@ -65,6 +65,7 @@ class PlateProblem:
     def set_strain(self, strain):
         """Move the plate(s) to a thickness reduction ``strain`` of the initial height."""
         half = strain * self.height0 / 2
+        self._flips = np.zeros(self.model.n, dtype=np.int64)   # plate-contact changes
         self.top = self.top0 - half
         self.bottom = self.bottom0 + (0.0 if self.model.quarter else half)
 
@@ -95,17 +96,45 @@ class PlateProblem:
         changed = bool(add_top.any() or add_bot.any())
         self.on_top |= add_top
         self.on_bottom |= add_bot
+        flips = getattr(self, "_flips", None)
+        if flips is None:
+            flips = self._flips = np.zeros(self.model.n, dtype=np.int64)
+        flips += add_top | add_bot
         if release and not changed:
             ftol = 1e-9 * max(float(np.abs(gy).max()), self.force_floor)
-            # plate force on a filament = g_y: the top plate may only push down (< 0)
-            drop_top = self.on_top & (gy > ftol)
-            drop_bot = self.on_bottom & (gy < -ftol)
+            # plate force on a filament = g_y: the top plate may only push down (< 0).
+            # A filament that has already come and gone twice in this increment stays
+            # on the plate (loose packings otherwise cycle: it is released, falls back
+            # past the plate, is added, ...); its pull is then within the tolerance.
+            settled = flips < 3
+            drop_top = self.on_top & (gy > ftol) & settled
+            drop_bot = self.on_bottom & (gy < -ftol) & settled
             changed = bool(drop_top.any() or drop_bot.any())
+            flips += drop_top | drop_bot
             self.on_top &= ~drop_top
             self.on_bottom &= ~drop_bot
         if changed:
             self.apply_prescribed(u)
         return changed
+
+    def step_limit(self, u, du):
+        """Largest fraction (<= 1) of the step ``du`` before a free filament passes a
+        plate by more than 1e-6 d (so that it is added to the plate there)."""
+        d = self.model.d
+        y = u.reshape(-1, 2)[:, 1]
+        dy = du.reshape(-1, 2)[:, 1]
+        reach = 1e-6 * d
+        alpha = 1.0
+        up = ~self.on_top & (dy > 0)
+        if up.any():
+            room = np.maximum(self.top - (y[up] + d / 2), 0.0) + reach
+            alpha = min(alpha, float(np.min(room / dy[up])))
+        if not self.model.quarter:
+            down = ~self.on_bottom & (dy < 0)
+            if down.any():
+                room = np.maximum((y[down] - d / 2) - self.bottom, 0.0) + reach
+                alpha = min(alpha, float(np.min(room / -dy[down])))
+        return alpha
 
     # -- contact lists ------------------------------------------------------------
     def pairs(self, x):
