@@ -123,14 +123,16 @@ def check_at(law, at: dict, extrapolate=False, strain_max=None, defaults=None):
         if not np.isfinite(v):
             raise ExportError(f"factor {name} = {value!r}: a finite number is needed")
         out[name] = v
-    for name in law.regressors.names:
-        if name in out:
-            continue
-        if defaults != "middle":
-            rng = law.validity[name]
-            raise ExportError(f"factor {name} not given (fitted range [{rng['min']:g}, "
-                              f"{rng['max']:g}]): give it with --at {name}=VALUE, or ask "
-                              "for the middle of the range with --at-defaults middle")
+    missing = [n for n in law.regressors.names if n not in out]
+    if missing and defaults != "middle":
+        ranges = "; ".join(f"{n} [{law.validity[n]['min']:g}, {law.validity[n]['max']:g}]"
+                           for n in missing)
+        raise ExportError(f"factor{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                          f"not given (fitted range{'s' if len(missing) > 1 else ''} "
+                          f"{ranges}): give {'each' if len(missing) > 1 else 'it'} with "
+                          "--at NAME=VALUE, or ask for the middle of the range with "
+                          "--at-defaults middle")
+    for name in missing:
         rng = law.validity[name]
         out[name] = 0.5 * (rng["min"] + rng["max"])
         notes.append(f"{name} not given: the middle of its fitted range, {out[name]:g}")
