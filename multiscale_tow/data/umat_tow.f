@@ -14,8 +14,13 @@ C    the stress is STRESS(2) = -p(EPS) and the consistent tangent
 C    DDSDDE(2,2) = dp/dEPS (the law is elastic: the stress is a
 C    function of the total strain, so this is exact).
 C  * In tension (EPS <= 0) a dry tow carries no transverse stress:
-C    STRESS(2) = 0, DDSDDE(2,2) = 1E-3 * EL (a small stiffness that
-C    keeps the Jacobian regular).
+C    STRESS(2) = 0; DDSDDE(2,2) = the law's slope at EPS = 0+ where it
+C    is finite and positive (exponential A B, toll kE Vf0**n n,
+C    spline: its first knot slope), else 1E-3 * EL (power): the
+C    stiffness the first compressive iteration needs.
+C  * Beyond EPS = 0.95 (far outside any fitted range; the toll law is
+C    singular at EPS = 1) the UMAT asks Abaqus to cut the increment
+C    back (PNEWDT = 0.25) and evaluates the law at EPS = 0.95.
 C  * The other direct components I /= 2 are linear elastic and
 C    uncoupled: STRESS(I) = EL * E(I), DDSDDE(I,I) = EL.
 C  * Every shear component (engineering shear strain) is linear:
@@ -79,6 +84,10 @@ C
          E = STRAN(I) + DSTRAN(I)
          IF (I .EQ. 2) THEN
             EPS = -E
+            IF (EPS .GT. 0.95D0) THEN
+               PNEWDT = MIN(PNEWDT, 0.25D0)
+               EPS = 0.95D0
+            END IF
             IF (EPS .GT. 0.0D0) THEN
                CALL TOWLAW(PROPS, NPROPS, EPS, P, DP)
                STRESS(2) = -P
@@ -86,6 +95,9 @@ C
             ELSE
                STRESS(2) = 0.0D0
                DDSDDE(2, 2) = 1.0D-3 * EL
+               CALL TOWDP0(PROPS, NPROPS, DP0)
+               IF (DP0 .GT. 0.0D0 .AND. DP0 .LT. 1.0D300)
+     1            DDSDDE(2, 2) = DP0
             END IF
             IF (NSTATV .GE. 1) STATEV(1) = EPS
          ELSE IF (I .LE. NDI) THEN
@@ -117,6 +129,20 @@ C ----------------------------------------------------------------------
      1        ' NPROPS = ', NPROPS, ', model code ', PROPS(1)
          CALL XIT
       END IF
+      RETURN
+      END
+C
+C ----------------------------------------------------------------------
+C  TOWDP0: the law's slope at EPS = 0+ (0 where not finite: power)
+C ----------------------------------------------------------------------
+      SUBROUTINE TOWDP0(PROPS, NPROPS, DP0)
+      INCLUDE 'ABA_PARAM.INC'
+      DIMENSION PROPS(NPROPS)
+      MODEL = NINT(PROPS(1))
+      DP0 = 0.0D0
+      IF (MODEL .EQ. 2) DP0 = PROPS(4) * PROPS(5)
+      IF (MODEL .EQ. 3) DP0 = PROPS(4) * PROPS(6)**PROPS(5) * PROPS(5)
+      IF (MODEL .EQ. 4) DP0 = PROPS(5 + 2 * NINT(PROPS(4)))
       RETURN
       END
 C

@@ -51,7 +51,8 @@ spline      PROPS(4) K (knots, the first at eps = 0), PROPS(5:4+K) knots,
 
 Here eps = -(STRAN(2) + DSTRAN(2)) is the compressive strain along material direction 2
 (the tow's thickness, the micro model's plate direction) and STRESS(2) = -p(eps),
-DDSDDE(2,2) = dp/deps; in tension (eps <= 0) STRESS(2) = 0 and DDSDDE(2,2) = 1e-3 EL.
+DDSDDE(2,2) = dp/deps; in tension (eps <= 0) STRESS(2) = 0 and DDSDDE(2,2) = the law's
+slope at 0+ where finite (else 1e-3 EL); beyond eps = 0.95 it asks for a cut-back.
 
 With ``band=True`` (the law has a ``scatter`` entry: the seed-to-seed relative
 standard deviation of the pressure at each strain) the mean minus and plus one standard

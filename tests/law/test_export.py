@@ -216,7 +216,7 @@ def test_independent_parser_hand_computed_per_unit_system(tmp_path, units):
 # -- the shipped UMAT, compiled with gfortran and run ----------------------------------
 UMAT_DRIVER = """\
 C     test driver: NPROPS, PROPS, N, then N strain vectors (6 components);
-C     prints STRESS(1:6) and the diagonal of DDSDDE per strain
+C     prints STRESS(1:6), the diagonal of DDSDDE, DDSDDE(1,2), PNEWDT
       PROGRAM DRIVER
       INCLUDE 'ABA_PARAM.INC'
       CHARACTER*80 CMNAME
@@ -235,13 +235,14 @@ C     prints STRESS(1:6) and the diagonal of DDSDDE per strain
 C        half of the strain as the increment: the UMAT uses the total
          DSTRAN(2) = 0.5D0 * STRAN(2)
          STRAN(2) = STRAN(2) - DSTRAN(2)
+         PNEWDT = 1.0D0
          CALL UMAT(STRESS,STATEV,DDSDDE,SSE,SPD,SCD,
      1    RPL,DDSDDT,DRPLDE,DRPLDT,
      2    STRAN,DSTRAN,TIME,DTIME,TEMP,DTEMP,PREDEF,DPRED,CMNAME,
      3    3,3,6,1,PROPS,NPROPS,COORDS,DROT,PNEWDT,
      4    CELENT,DFGRD0,DFGRD1,1,1,1,1,JSTEP,1)
-         WRITE(*,'(13ES26.17E3)') (STRESS(I), I = 1, 6),
-     1    (DDSDDE(I, I), I = 1, 6), DDSDDE(1, 2)
+         WRITE(*,'(14ES26.17E3)') (STRESS(I), I = 1, 6),
+     1    (DDSDDE(I, I), I = 1, 6), DDSDDE(1, 2), PNEWDT
       END DO
       END
       SUBROUTINE XIT
@@ -315,8 +316,16 @@ def test_umat_other_components_tension_and_bad_constants(umat):
     np.testing.assert_allclose(out[0, :6], [0.01, -2000.0, 0.02, 0.01, 0.02, 0.03],
                                rtol=1e-14)
     np.testing.assert_allclose(out[0, 6:12], [10, 3e5, 10, 1, 1, 1], rtol=1e-14)
-    # tension: no transverse stress, a small stiffness 1e-3 EL
+    # tension: no transverse stress; the power law has no finite slope at 0: 1e-3 EL
     assert out[1, 1] == 0 and out[1, 7] == pytest.approx(1e-2)
+    assert np.all(out[:, 13] == 1.0)                        # no cut-back asked
+    # toll (kE 1e3, n 4, Vf0 0.5): in tension the slope at 0+, kE Vf0^n n = 250;
+    # beyond eps = 0.95 a cut-back (PNEWDT 0.25) and the law at 0.95
+    toll = [3.0, 10.0, 1.0, 1e3, 4.0, 0.5]
+    out = _umat_eval(umat, toll, [[0, 0.01, 0, 0, 0, 0], [0, -0.99, 0, 0, 0, 0]])
+    assert out[0, 1] == 0 and out[0, 7] == pytest.approx(250.0, rel=1e-14)
+    assert out[1, 13] == 0.25
+    assert -out[1, 1] == pytest.approx(1e3 * 0.5 ** 4 * (0.05 ** -4 - 1), rel=1e-13)
     rc, stdout, _ = umat([3.0, 10.0, 1.0, 2e6, 1.5], [[0, -0.01, 0, 0, 0, 0]])
     assert rc != 0 and "constants do not match" in stdout
 
