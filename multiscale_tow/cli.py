@@ -353,8 +353,8 @@ def describe_law(law, path=""):
              "validity: " + "; ".join(f"{k} [{v['min']:g}, {v['max']:g}]"
                                       for k, v in law.validity.items()),
              f"factors the law depends on: {', '.join(law.regressors.names) or '(none)'}",
-             f"cross-validation ({cv.get('scheme', '?')}): rms {_pct(cv.get('rms_relative_error'))},"
-             f" max {_pct(cv.get('max_relative_error'))}"]
+             f"cross-validation ({cv.get('scheme', '?')}): rms "
+             f"{_pct(cv.get('rms_relative_error'))}, max {_pct(cv.get('max_relative_error'))}"]
     for name, sc in (cv.get("all_models") or {}).items():
         lines.append(f"  {name:<12} rms {_pct(sc.get('rms_relative_error')):>10} "
                      f"max {_pct(sc.get('max_relative_error')):>10}")
