@@ -332,6 +332,12 @@ def describe_cube(ds, path=""):
     if status is not None:
         done, failed, not_run = (int((status == 1).sum()), int((status == 2).sum()),
                                  int((status == 0).sum()))
+    text = str(ds.attrs.get("design", "")).strip().splitlines()
+    if text:
+        lines.append("design file:")
+        lines += [f"  | {ln}" for ln in text[:40]]
+        if len(text) > 40:
+            lines.append(f"  | ... ({len(text) - 40} more lines)")
     lines.append(f"points: {done} done, {failed} failed, {not_run} not run")
     if "error_message" in stacked and failed:
         for k, msg in enumerate(stacked.error_message.values.ravel()):

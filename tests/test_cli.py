@@ -174,7 +174,7 @@ def test_sweep_with_a_failed_point_exits_3_and_keeps_the_cube(tmp_path, capsys):
     assert main(["describe", str(cube)]) == 0
     text = capsys.readouterr().out
     assert "points: 1 done, 1 failed, 0 not run" in text and "factor aspect_ratio" in text
-    assert "force [N/m]" in text
+    assert "force [N/m]" in text and "design file:" in text and "| [factors]" in text
 
 
 def test_fit_prints_counts_that_add_up(tmp_path, capsys):
