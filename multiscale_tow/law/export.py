@@ -26,7 +26,8 @@ strain rates, not design factors. So several design points (``--at`` several tim
 order of the varied factor), never a ``*DEFINE_TABLE_2D`` over a design factor.
 RO is the carbon-fibre density (1800 kg/m^3) converted to the unit system; E is the
 largest slope of the curve (LS-DYNA uses E in tension and for the time step and the
-contact stiffness).
+contact stiffness); TC, the tension cut-off, is 1e-3 of the curve's largest stress (a
+dry tow carries no transverse tension).
 
 Abaqus: two materials. ``*MATERIAL, NAME=<name>_HYPERFOAM`` with
 ``*HYPERFOAM, N=..., TEST DATA INPUT, POISSON=0.0`` and ``*UNIAXIAL TEST DATA`` (nominal
@@ -82,6 +83,10 @@ DENSITY = {"SI": (1.0, "kg/m^3"), "mm-ms-kg": (1e-9, "kg/mm^3"),
 
 #: carbon-fibre density [kg/m^3], the default RO of *MAT_057
 FIBRE_DENSITY = 1800.0
+
+#: *MAT_057's tension cut-off TC as a fraction of the curve's largest stress (a dry tow
+#: carries no transverse tension; TC = 0 would read as LS-DYNA's default, 1e20)
+TENSION_CUTOFF = 1e-3
 
 RIGID_DISC_NOTE = ("rigid-disc contacts: no fibre bending, expected far stiffer than a "
                    "dry tow")
@@ -338,7 +343,9 @@ def write_lsdyna(law, path, at_list, units="mm-s-tonne", strain_max=None, points
                      "(MAT_057's LCID is a stress-strain curve; a table there would be "
                      "read as strain rates, so no *DEFINE_TABLE_2D is written)")
     notes.append(f"RO = {density:g} kg/m^3 (carbon fibre) = {density * rho_scale:g} "
-                 f"{rho_name}; E = the curve's largest slope")
+                 f"{rho_name}; E = the curve's largest slope; TC (tension cut-off) = "
+                 f"{TENSION_CUTOFF:g} x the curve's largest stress: a dry tow carries "
+                 "no transverse tension")
     if band:
         notes.append(_band_note(law) + f": curves {first_id + 1 + n}.. (low) and "
                      f"{first_id + 1 + 2 * n}.. (high), not used by a material; set "
@@ -382,7 +389,8 @@ def write_lsdyna(law, path, at_list, units="mm-s-tonne", strain_max=None, points
                      "$#     mid        ro         e      lcid        tc        hu      beta"
                      "      damp",
                      "".join(_f10(v) for v in (1 + k, density * rho_scale, e_young * scale,
-                                               lcid, 1e20, 1.0, 0.0, 0.05)),
+                                               lcid, TENSION_CUTOFF * float(np.max(p)) * scale,
+                                               1.0, 0.0, 0.05)),
                      "$#   shape      fail    bvflag        ed     beta1      kcon       ref",
                      "".join(_f10(v) for v in (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))]
     lines += curves + mats
@@ -434,7 +442,8 @@ def read_lsdyna(path):
             i = _skip_comments(lines, i)
             card = lines[i]
             mats.append({"mid": int(card[0:10]), "ro": float(card[10:20]),
-                         "e": float(card[20:30]), "lcid": int(float(card[30:40]))})
+                         "e": float(card[20:30]), "lcid": int(float(card[30:40])),
+                         "tc": float(card[40:50])})
         i += 1
     return {"curves": curves, "tables": tables, "materials": mats}
 

@@ -106,6 +106,8 @@ def test_lsdyna_hand_computed_density_modulus_and_curve(tmp_path, units):
     assert mat["ro"] == pytest.approx(DENSITY_1800[units], rel=1e-9)
     # E = the largest slope: dp/de = 2e6 * 1.5 * 0.05^0.5 = 670820.3932499369 Pa
     assert mat["e"] == pytest.approx(670820.3932499369 * STRESS[units], rel=1e-5)
+    # tension cut-off: 1e-3 of the largest stress, 22.360679774997898 Pa
+    assert mat["tc"] == pytest.approx(22.360679774997898 * STRESS[units], rel=1e-5)
     e, p = deck["curves"][1001]
     assert p[-1] == pytest.approx(22360.679774997898 * STRESS[units], rel=1e-12)
 
@@ -208,6 +210,7 @@ def test_independent_parser_hand_computed_per_unit_system(tmp_path, units):
     assert type(mat).__name__ == "MatLowDensityFoam" and int(mat.lcid) == 1001
     assert float(mat.ro) == pytest.approx(DENSITY_1800[units], rel=1e-9)
     assert float(mat.e) == pytest.approx(670820.3932499369 * STRESS[units], rel=1e-5)
+    assert float(mat.tc) == pytest.approx(22.360679774997898 * STRESS[units], rel=1e-5)
     np.testing.assert_allclose(curve.curves["o1"].values,
                                np.array([0.0, 2e6 * 0.025 ** 1.5, 22360.679774997898])
                                * STRESS[units], rtol=1e-12)
