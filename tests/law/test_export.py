@@ -382,6 +382,13 @@ def test_band_csv_lsdyna_abaqus(tmp_path):
     np.testing.assert_allclose(deck["curves"][1003][1], [0, 1.1 * p1 * 1e-6, 1.2 * p2 * 1e-6],
                                rtol=1e-11)
     assert [m["lcid"] for m in deck["materials"]] == [1001]       # the mean is used
+    dyna = require("ansys.dyna.core")
+    parsed = dyna.Deck()
+    parsed.loads(k.read_text())
+    kws = list(parsed.all_keywords)
+    assert [type(x).__name__ for x in kws] == ["DefineCurve"] * 3 + ["MatLowDensityFoam"]
+    np.testing.assert_allclose(kws[2].curves["o1"].values,
+                               [0, 1.1 * p1 * 1e-6, 1.2 * p2 * 1e-6], rtol=1e-11)
     assert "mean -/+ one seed-to-seed standard deviation" in k.read_text().replace("\n$ ", " ")
     inp = write_abaqus(law, tmp_path / "b.inp", {}, points=3, band=True)[0]
     assert "** band (not read by Abaqus)" in inp.read_text()
