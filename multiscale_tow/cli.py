@@ -105,15 +105,25 @@ def fit_counts(law, exclude_unstable=False, include_irreproducible=False):
     """"N fitted, M held out, K excluded (...)": the design points of a law, counted."""
     ex = law.excluded
     points, used = int(ex.get("points", 0)), int(ex.get("used", 0))
-    held = len(law.held_out)
+    # rows of the cube (a design point has one per packing replicate); law.held_out
+    # lists design points: its rows are counted by the fit where it says so
+    reps = int((getattr(law, "scatter", None) or {}).get("replicates", 0) or 0)
+    if isinstance(ex.get("held_out"), int):
+        held = ex["held_out"]
+    else:
+        held = len(law.held_out) * (reps if reps >= 2 else 1)
     why = [f"{ex.get('failed', 0)} failed", f"{ex.get('not_run', 0)} not run",
            f"{ex.get('not_converged', 0)} not converged"]
     if not include_irreproducible:
         why.append(f"{ex.get('irreproducible', 0)} not reproducible")
     if exclude_unstable:
         why.append(f"{ex.get('unstable', 0)} with an indefinite tangent")
+    unit = "curves" if reps >= 2 else "points"
     text = (f"{used - held} fitted, {held} held out, {points - used} excluded "
-            f"({', '.join(why)}) of {points} points")
+            f"({', '.join(why)}) of {points} {unit}")
+    if reps >= 2:
+        text += (f" ({reps} packing replicates per design point; "
+                 f"{len(law.held_out)} design points held out)")
     if not exclude_unstable and ex.get("unstable", 0):
         text += f"; {ex['unstable']} fitted or held out with an indefinite tangent"
     if include_irreproducible and ex.get("irreproducible", 0):

@@ -268,3 +268,22 @@ def test_a_netcdf_that_is_not_a_cube_is_refused(tmp_path, capsys):
     synthetic_cube("toll").drop_vars("converged").to_netcdf(half)
     _refused(capsys, ["fit", str(half), "-o", str(out)], "lacks converged", out=out)
     _refused(capsys, ["describe", str(other)], "not one multiscale_tow writes")
+
+
+def test_fit_counts_with_packing_replicates():
+    """Counts are of curves (rows); the held-out list names design points, each with
+    its replicates."""
+    from multiscale_tow.cli import fit_counts
+    from tests.law.test_export import power_law
+    law = power_law(scatter={"replicates": 3, "strain": [0, 0.05],
+                             "relative_std": [0, 0.1]})
+    law.excluded = {"points": 36, "failed": 2, "not_run": 0, "not_converged": 1,
+                    "used": 33}
+    law.held_out = [{"aspect_ratio": 2.0}, {"aspect_ratio": 8.0}]
+    # 2 held-out design points x 3 replicates = 6 curves; 33 - 6 = 27 fitted; 3 excluded
+    assert fit_counts(law).startswith(
+        "27 fitted, 6 held out, 3 excluded (2 failed, 0 not run, 1 not converged")
+    assert "of 36 curves (3 packing replicates per design point; 2 design points held out)" \
+        in fit_counts(law)
+    law.excluded["held_out"] = 5            # the fit's own row count wins where given
+    assert fit_counts(law).startswith("28 fitted, 5 held out")
