@@ -172,8 +172,15 @@ def _compare_physics(a, b):
         x, y = a[name].values, b[name].values
         ref = a[_SCALE_OF.get(name, name)].values
         scale = max(float(np.nanmax(np.abs(ref))), 1e-300) if ref.size else 1.0
-        if name == "symmetry_deviation":
-            scale = D
+        if name in ("width", "volume_fraction", "symmetry_deviation", "stress_xx",
+                    "stress_yy", "stress_xy"):
+            # where a packing has soft filaments (weakly held, random packings), the
+            # residual tolerance fixes their place only to ~1e-4 of the width, the forces
+            # on them to round-off: the geometry (and the tow-averaged stress, over the
+            # envelope's area) to 1e-3; forces, energy and core stresses to 1e-7
+            scale = D if name == "symmetry_deviation" else scale
+            np.testing.assert_allclose(y, x, rtol=1e-3, atol=1e-3 * scale, err_msg=name)
+            continue
         if name in ("contacts", "plate_contacts"):
             # counts of pairs closer than d: a random packing has pairs touching to
             # round-off, which either side may count; 1 % of them
