@@ -77,6 +77,12 @@ class Data:
     provenance: dict = field(default_factory=dict)
     lateral_p: np.ndarray | None = None   # (P, S) core −σxx [Pa] (target "core")
     rupture: np.ndarray | None = None     # (P,) coating rupture strain (NaN: none)
+    group: np.ndarray | None = None       # (P,) design point of each row (replicates share it)
+    replicates: int = 0                   # packing replicates per design point (0: none)
+
+    def rows(self, groups):
+        """Rows of the given design points (every replicate)."""
+        return np.flatnonzero(np.isin(self.group, groups))
 
 
 TARGETS = ("pressure", "stress", "core")
@@ -92,7 +98,7 @@ def stack_points(cube):
     if "sample" in dims:
         names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
     else:
-        names = dims
+        names = [d for d in dims if d != "replicate"]   # replicates are seeds, not factors
     return stacked, names
 
 
@@ -144,12 +150,49 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     vf0 = stacked.volume_fraction.transpose("point", "strain").values[:, 0]
     prov = {k: cube.attrs.get(k, "") for k in ("source", "history", "design_fingerprint",
                                                "design")}
+    prov.update(physics_provenance(cube))
+    # the replicate dimension is the cube's last before strain: rows of one design point
+    # are consecutive after stacking
+    reps = int(cube.sizes.get("replicate", 0))
+    group = np.arange(n_points) // reps if reps else np.arange(n_points)
     return Data(names=list(names), factors=factors[ok].astype(float),
                 strain=cube.strain.values.astype(float), p=p[ok], vf0=vf0[ok],
                 width_ratio=width[ok] / width[ok][:, :1], counts=counts, provenance=prov,
                 lateral_p=lateral,
                 rupture=(stacked.coating_rupture_strain.values[ok].astype(float)
-                         if "coating_rupture_strain" in stacked else None))
+                         if "coating_rupture_strain" in stacked else None),
+                group=group[ok], replicates=reps)
+
+
+def physics_provenance(cube) -> dict:
+    """What the micro model's contacts were: the law, its waviness, and what follows."""
+    law = cube.attrs.get("contact_law", "")
+    if not law:
+        # an older cube: its base scene says
+        import tomllib
+        try:
+            law = tomllib.loads(cube.attrs.get("base_scene", "")).get(
+                "contact", {}).get("law", "linear")
+        except tomllib.TOMLDecodeError:
+            law = "unknown"
+    out = {"contact_law": law}
+    if law == "wavy":
+        wav = {}
+        for key in ("waviness_height", "waviness_span"):
+            coord = f"contact.{key}"
+            if coord in cube.coords:
+                vals = np.asarray(cube[coord].values, float)
+                wav[key] = {"min": float(vals.min()), "max": float(vals.max()),
+                            "units": "m", "design_factor": True}
+            elif key in cube.attrs:
+                wav[key] = {"value": float(cube.attrs[key]), "units": "m"}
+        out["waviness"] = wav
+        out["physics"] = ("wavy-fibre contacts: bending of the fibre between contacts "
+                          "(Gutowski's beam geometry), then the line contact")
+    else:
+        out["physics"] = ("rigid-disc contacts: no fibre bending, expected far stiffer "
+                          "than a dry tow (orders of magnitude)")
+    return out
 
 
 # -- regression of parameters on factors ---------------------------------------------
@@ -222,6 +265,7 @@ class Law:
     vf0: dict = field(default_factory=dict)   # regression of the initial Vf (toll)
     monotone: bool = True
     rupture: dict = field(default_factory=dict)   # regression of the coating rupture strain
+    scatter: dict = field(default_factory=dict)   # seed-to-seed scatter (replicate cubes)
 
     # evaluation ---------------------------------------------------------------------
     def _check(self, strain, factors, strict):
@@ -317,6 +361,7 @@ class Law:
             "vf0": self.vf0,
             "monotone": self.monotone,
             "rupture": self.rupture,
+            "scatter": self.scatter,
         }
 
     def to_json(self, path=None):
@@ -345,7 +390,8 @@ class Law:
                    cross_validation=d["cross_validation"], held_out=d["held_out"],
                    provenance=d["provenance"], lateral=d.get("lateral", {}),
                    excluded=d.get("excluded", {}), vf0=d.get("vf0", {}),
-                   monotone=d.get("monotone", True), rupture=d.get("rupture", {}))
+                   monotone=d.get("monotone", True), rupture=d.get("rupture", {}),
+                   scatter=d.get("scatter", {}) or {})
 
     @classmethod
     def from_json(cls, text_or_path):
@@ -498,12 +544,16 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
         if m not in ALL_MODELS:
             raise LawError(f"unknown model {m!r}; choose one of {', '.join(ALL_MODELS)}")
     data = prepare(cube, target, exclude_unstable, include_irreproducible)
-    train, held = _split(len(data.p), seed, hold_out)
+    # hold out and cross-validate design points, every replicate of a point together
+    groups = np.unique(data.group)
+    g_train, g_held = _split(len(groups), seed, hold_out)
+    train, held = data.rows(groups[g_train]), data.rows(groups[g_held])
     reg = Regressors.from_factors(data.names, data.factors[train])
     scores, laws = {}, {}
     for m in models:
         errs = []
-        folds = _folds(train, seed) if len(train) > 1 else []
+        tg = np.unique(data.group[train])
+        folds = ([data.rows(f) for f in _folds(tg, seed)] if len(tg) > 1 else [])
         for fold in folds:
             rest = np.setdiff1d(train, fold)
             if len(rest) == 0:
@@ -536,36 +586,71 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
         "leave-one-point-out" if len(train) <= 10 else "10-fold over design points"), error_definition=(
         "|p_law - p_micro| / max(p_micro) per held-out curve, strain > 0"),
         all_models=scores)
+    # one entry per held-out design point (its replicates share the factor values)
+    first = held[np.unique(data.group[held], return_index=True)[1]] if len(held) else held
     law.held_out = [{n: float(data.factors[i, j]) for j, n in enumerate(data.names)}
-                    for i in held]
+                    for i in first]
     law.excluded = data.counts
     law.provenance = dict(data.provenance, fitted=_dt.datetime.now(_dt.timezone.utc)
                           .isoformat(timespec="seconds"))
-    # lateral behaviour: W/W0 − 1 = c ε, least squares through the origin, all points
-    e = np.broadcast_to(data.strain, data.width_ratio.shape)
-    c = float(np.sum(e * (data.width_ratio - 1)) / max(np.sum(e * e), 1e-300))
-    per = (np.sum(e * (data.width_ratio - 1), 1) / np.maximum(np.sum(e * e, 1), 1e-300))
+    # lateral behaviour: W/W0 − 1 = c ε, least squares through the origin, over the
+    # fitted points only (nothing of the held-out points enters the law)
+    wr = data.width_ratio[train]
+    e = np.broadcast_to(data.strain, wr.shape)
+    c = float(np.sum(e * (wr - 1)) / max(np.sum(e * e), 1e-300))
+    per = (np.sum(e * (wr - 1), 1) / np.maximum(np.sum(e * e, 1), 1e-300))
     law.lateral = {"model": "linear", "width_strain_per_strain": c,
                    "std_over_points": float(per.std()),
                    "definition": "W/W0 - 1 = width_strain_per_strain * strain"}
     if data.lateral_p is not None:
         # σxx = λ σyy in the core (nearly uniaxial strain there), least squares
-        lam = float(np.sum(data.lateral_p * data.p) / max(np.sum(data.p * data.p), 1e-300))
+        lp, pp = data.lateral_p[train], data.p[train]
+        lam = float(np.sum(lp * pp) / max(np.sum(pp * pp), 1e-300))
         law.lateral.update(
             lateral_ratio=lam,
-            lateral_ratio_definition="core sigma_xx / sigma_yy, least squares over points "
-                                     "and strains (the meso model's C12/C22)",
+            lateral_ratio_definition="core sigma_xx / sigma_yy, least squares over the "
+                                     "fitted points and strains (the meso model's C12/C22)",
             lateral_stiffness_ratio=1.0, shear_ratio=MESO_SHEAR_RATIO,
             meso_assumptions="C11/C22 = 1 (filaments touch sideways as they do "
                              "through the thickness), C66/C22 = shear_ratio: not measured "
                              "by plate compression; multiscale-tow check --shear-ratio "
                              "overrides it")
     law.monotone = check_monotone(law, data, train)
-    law.rupture = fit_rupture(data, law.regressors)
+    law.rupture = fit_rupture(data, law.regressors, train)
+    law.scatter = replicate_scatter(data)
     return law
 
 
-def fit_rupture(data, reg):
+def replicate_scatter(data) -> dict:
+    """Seed-to-seed scatter of the pressure: per strain, the largest (over design points)
+    relative standard deviation of the replicates; ``max_relative_std`` its maximum over
+    the strains of ``validity`` (strain > 0). Empty without replicates."""
+    if data.replicates < 2:
+        return {}
+    rel = np.full(data.strain.size, np.nan)
+    points = 0
+    for g in np.unique(data.group):
+        rows = data.rows([g])
+        if len(rows) < 2:
+            continue
+        points += 1
+        p = data.p[rows]
+        mean = p.mean(axis=0)
+        with np.errstate(all="ignore"):
+            r = np.where(mean > 0, p.std(axis=0, ddof=1) / mean, np.nan)
+        rel = np.fmax(rel, r)
+    if points == 0:
+        return {}
+    pos = data.strain > 0
+    return {"replicates": int(data.replicates), "max_relative_std": float(np.nanmax(rel[pos])),
+            "design_points": int(points), "strain": data.strain.tolist(),
+            "relative_std": [None if not np.isfinite(v) else float(v) for v in rel],
+            "definition": "per strain: the largest over design points of std/mean of the "
+                          "pressure over packing replicates (ddof = 1); max_relative_std: "
+                          "its maximum over the strains > 0 of validity"}
+
+
+def fit_rupture(data, reg, idx=None):
     """Coating rupture strain as a log-linear function of the factors.
 
     Points whose coating did not rupture within the cube's strains are censored
@@ -575,9 +660,11 @@ def fit_rupture(data, reg):
     e = data.rupture
     if e is None:
         return {}
-    done = np.isfinite(e) & (e > 0)
+    use = np.zeros(len(e), bool)
+    use[np.arange(len(e)) if idx is None else idx] = True   # the fitted points only
+    done = use & np.isfinite(e) & (e > 0)
     out = {"model": "log-linear in the factors, like the law's parameters",
-           "points_ruptured": int(done.sum()), "points_censored": int((~done).sum()),
+           "points_ruptured": int(done.sum()), "points_censored": int((use & ~done).sum()),
            "censored_means": f"no rupture up to strain {float(data.strain.max()):g}",
            "coefficients": None}
     if done.sum() <= reg_size(reg):

@@ -57,6 +57,7 @@ class Design:
     seed: int = 0
     text: str = ""                           # the design as written (provenance)
     sensitivity: bool = False                # rerun each point to measure its force spread
+    replicates: int = 0                      # packing seeds per point (0: no replicate dimension)
 
     # -- construction -------------------------------------------------------------
     @classmethod
@@ -74,7 +75,7 @@ class Design:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise DesignError(f"design is not valid TOML: {exc}") from None
-        known = {"kind", "base", "factors", "samples", "seed", "sensitivity"}
+        known = {"kind", "base", "factors", "samples", "seed", "sensitivity", "replicates"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise DesignError(f"unknown design key {unknown[0]!r}; allowed: {', '.join(sorted(known))}")
@@ -120,8 +121,23 @@ class Design:
         sens = data.get("sensitivity", False)
         if not isinstance(sens, bool):
             raise DesignError(f"sensitivity = {sens!r} must be true or false")
+        reps = data.get("replicates", 0)
+        if "replicates" in data:
+            if isinstance(reps, bool) or not isinstance(reps, int) or not 1 <= reps <= 1000:
+                raise DesignError(f"replicates = {reps!r} must be an integer from 1 to 1000 "
+                                  "(packing seeds per design point)")
+            names = [n for n, _ in parsed]
+            if "tow.seed" in names:
+                raise DesignError("replicates and a factor 'tow.seed' both set the packing "
+                                  "seed: use one of them")
+            random = base_scene.tow.packing == "random" or any(
+                n == "tow.packing" and "random" in levels for n, levels in parsed)
+            if not random or base_scene.tow.filaments:
+                raise DesignError(f"replicates = {reps}: replicates are packing seeds, so "
+                                  "the base scene needs tow.packing = 'random' (and no "
+                                  "tow.filaments file)")
         return cls(kind=kind, base=base_scene, factors=tuple(parsed), samples=int(samples),
-                   seed=int(seed), text=text, sensitivity=sens)
+                   seed=int(seed), text=text, sensitivity=sens, replicates=int(reps))
 
     @classmethod
     def default(cls) -> "Design":
@@ -136,15 +152,17 @@ class Design:
 
     @property
     def shape(self):
+        """Shape of the cube without ``strain``: the design's, then ``replicate``."""
+        reps = (self.replicates,) if self.replicates else ()
         if self.kind == "grid":
-            return tuple(len(levels) for _, levels in self.factors)
-        return (self.samples,)
+            return tuple(len(levels) for _, levels in self.factors) + reps
+        return (self.samples,) + reps
 
     @property
     def fingerprint(self) -> str:
         """Hash of what determines the results (factors, sampling, base scene)."""
         key = repr((self.kind, self.factors, self.samples, self.seed, self.base.to_toml(),
-                    self.sensitivity))
+                    self.sensitivity) + ((self.replicates,) if self.replicates else ()))
         return hashlib.sha256(key.encode()).hexdigest()[:16]
 
     def unit_samples(self) -> np.ndarray:
@@ -156,7 +174,16 @@ class Design:
         return sampler.random(self.samples)
 
     def points(self) -> list[dict[str, Any]]:
-        """Factor values of every design point, in C order of the cube."""
+        """Factor values of every point of the cube, in its C order; with replicates each
+        design point appears ``replicates`` times, with ``"replicate": r`` (packing seed
+        ``base.tow.seed + r``)."""
+        base = self.design_points()
+        if not self.replicates:
+            return base
+        return [dict(p, replicate=r) for p in base for r in range(self.replicates)]
+
+    def design_points(self) -> list[dict[str, Any]]:
+        """Factor values of every design point (replicates not repeated)."""
         if self.kind == "grid":
             return [dict(zip(self.names, combo)) for combo in
                     itertools.product(*(levels for _, levels in self.factors))]
@@ -190,7 +217,9 @@ def _check_factor_name(name, base):
 def apply_factors(base: Scene, point: dict[str, Any]) -> Scene:
     changes = {}
     for name, value in point.items():
-        if name == "aspect_ratio":
+        if name == "replicate":
+            changes["tow.seed"] = base.tow.seed + int(value)
+        elif name == "aspect_ratio":
             a, b = base.tow.semi_axes
             if not value > 0:
                 raise SceneError(f"aspect_ratio = {value!r} must be > 0")

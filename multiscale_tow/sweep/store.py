@@ -7,9 +7,12 @@ import os
 import socket
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 from ..micro.result import VARIABLES, write_netcdf
 from .design import factor_attrs
@@ -43,6 +46,7 @@ def write_manifest(parts: Path, design):
 
 def write_part(parts, index, point, ds, message, wall_time, host=""):
     """Store one point's outcome atomically (a failed point is stored too)."""
+    import xarray as xr   # here, not at the top: a sweep forks its workers without it
     if ds is None:
         ds = xr.Dataset()
     else:
@@ -56,6 +60,7 @@ def write_part(parts, index, point, ds, message, wall_time, host=""):
 
 def assemble(design, points, parts) -> xr.Dataset:
     """The result cube from the stored points (points not stored are ``not_run``)."""
+    import xarray as xr
     from .. import __version__
     base = design.base
     strain = np.linspace(0.0, base.loading.final_strain, base.loading.increments + 1)
@@ -93,10 +98,18 @@ def assemble(design, points, parts) -> xr.Dataset:
                   for name, levels in design.factors}
     else:
         dims = ("sample",)
-        coords = {"sample": ("sample", np.arange(n), {"long_name": "design sample"})}
+        coords = {"sample": ("sample", np.arange(design.samples),
+                             {"long_name": "design sample"})}
+        per = design.design_points()
         for name in design.names:
-            coords[name] = ("sample", np.array([p[name] for p in points], float),
+            coords[name] = ("sample", np.array([p[name] for p in per], float),
                             factor_attrs(name))
+    if design.replicates:
+        dims = dims + ("replicate",)
+        reps = np.arange(design.replicates)
+        coords["replicate"] = ("replicate", reps, {"long_name": "packing replicate"})
+        coords["packing_seed"] = ("replicate", base.tow.seed + reps,
+                                  {"long_name": "random packing seed (tow.seed)"})
     coords["strain"] = ("strain", strain, {"units": "1", "long_name":
                         "transverse strain: thickness reduction / initial thickness"})
     data = {}
@@ -132,5 +145,10 @@ def assemble(design, points, parts) -> xr.Dataset:
         "points_done": int((status == 1).sum()),
         "points_failed": int((status == 2).sum()),
         "points_not_run": int((status == 0).sum()),
+        "replicates": int(design.replicates),
+        "contact_law": base.contact.law,
     }
+    if base.contact.law == "wavy":
+        attrs["waviness_height"] = float(base.contact.waviness_height)
+        attrs["waviness_span"] = float(base.contact.waviness_span)
     return xr.Dataset(data, coords=coords, attrs=attrs)

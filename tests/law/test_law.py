@@ -273,8 +273,13 @@ coating_thickness = [2e-6, 5e-6, 10e-6]
     rup = cube.coating_rupture_strain
     assert np.isnan(rup.sel(aspect_ratio=8.0)).all() and np.isfinite(rup.sel(aspect_ratio=2.0)).all()
     r = law.rupture
-    assert r["points_censored"] == int(np.isnan(rup).sum()) > 0
-    assert r["points_ruptured"] == int(np.isfinite(rup).sum())
+    # only the fitted points enter the rupture fit: the held-out ones are left out
+    held = {(p["aspect_ratio"], p["coating_thickness"]) for p in law.held_out}
+    assert held
+    fitted = np.array([[(a, h) not in held for h in rup.coating_thickness.values]
+                       for a in rup.aspect_ratio.values])
+    assert r["points_censored"] == int((np.isnan(rup.values) & fitted).sum()) > 0
+    assert r["points_ruptured"] == int((np.isfinite(rup.values) & fitted).sum())
     assert r["rms_log_error"] < 0.1
     for a in (2.0, 3.0):
         for h in (2e-6, 10e-6):

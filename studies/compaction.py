@@ -1,0 +1,158 @@
+"""Compaction of a dry AS4 tow: the wavy-fibre model against Gutowski's bundle law.
+
+Set-up (issue 13): random packings at Vf0 = 0.5 of d = 7 µm, E = 234 GPa filaments,
+full tows, no coating (dry), compressed by 30 %; the waviness from Gutowski's AS4
+fit: β = 350 and the height a₀ = d (√(Va/V0) − 1) with Va = 0.815 (the middle of
+0.80–0.83), nothing fitted per point. Measured: the pressure (plate force over the
+current width) against the tow's Vf. Compared with Gutowski's law over the band
+Va = 0.80–0.83, Toll's power law p ∝ Vf^n (n = 5–15) through Gutowski's middle curve
+at Vf 0.60, and the seed's rigid-disc model on the same packings.
+
+    python studies/compaction.py [--seeds 3] [--out studies/out/compaction]
+
+Prints the table of the README and writes ``compaction.nc`` and ``compaction.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+D, E, NU = 7e-6, 234e9, 0.2
+V0, VA_BAND, BETA = 0.5, (0.80, 0.83), 350.0
+VA_MID = 0.815
+HEIGHT = D * (math.sqrt(VA_MID / V0) - 1)
+VF_TABLE = (0.55, 0.60, 0.65, 0.70)
+
+
+def gutowski(vf, va, v0=V0, beta=BETA, modulus=E):
+    """Gutowski's bundle law [Pa]: A_s (√(Vf/V0) − 1)/(√(Va/Vf) − 1)⁴, A_s = 3πE/β⁴."""
+    vf = np.asarray(vf, dtype=float)
+    a_s = 3 * math.pi * modulus / beta ** 4
+    return np.where(vf > v0, a_s * (np.sqrt(vf / v0) - 1) / (np.sqrt(va / vf) - 1) ** 4, 0.0)
+
+
+def toll(vf, n, vf_ref=0.60):
+    """Toll's power law p = k Vf^n, k set so that it meets Gutowski's middle curve at
+    ``vf_ref`` (the shape, not an independent magnitude)."""
+    return gutowski(vf_ref, VA_MID) * (np.asarray(vf) / vf_ref) ** n
+
+
+def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30):
+    from multiscale_tow import Scene
+    changes = {"tow.fiber_diameter": D, "tow.semi_axes": list(semi_axes),
+               "tow.packing": "random", "tow.volume_fraction": V0, "tow.seed": seed,
+               "tow.symmetry": "full", "fiber.modulus": E, "fiber.poisson_ratio": NU,
+               "coating.thickness": 0.0,
+               "loading.final_strain": final_strain, "loading.increments": increments}
+    if law == "wavy":
+        changes.update({"contact.law": "wavy", "contact.waviness_height": HEIGHT,
+                        "contact.waviness_span": BETA * HEIGHT})
+    return Scene.paper().replace(changes)
+
+
+def pressure_at(ds, vf_points):
+    """Pressure [Pa] of a solve at the given Vf (interpolated; NaN outside its range)."""
+    ok = ds.converged.values.astype(bool)
+    vf = ds.volume_fraction.values[ok]
+    p = (ds.force / ds.width).values[ok]
+    order = np.argsort(vf)
+    return np.interp(vf_points, vf[order], p[order], left=np.nan, right=np.nan)
+
+
+def main(argv=None):
+    import xarray as xr
+    from multiscale_tow import solve
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3, help="packing replicates (default 3)")
+    ap.add_argument("--out", default="studies/out/compaction", help="output folder")
+    ap.add_argument("--increments", type=int, default=30, help="increments to 30 %%")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    vf_grid = np.linspace(0.52, 0.72, 41)
+    rows = {}
+    runs = []
+    for law in ("wavy", "linear"):
+        curves = []
+        for seed in range(args.seeds):
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ds = solve(scene(seed, law, increments=args.increments), progress=False)
+            wall = time.perf_counter() - t0
+            reached = float(np.nanmax(np.where(ds.converged.values.astype(bool),
+                                               ds.volume_fraction.values, np.nan)))
+            print(f"{law:6s} seed {seed}: {ds.attrs['status']} ({ds.attrs['message']}); "
+                  f"{ds.sizes['strain']} increments, Vf {float(ds.volume_fraction[0]):.3f} -> "
+                  f"{reached:.3f}, {wall:.1f} s, method switch at "
+                  f"{ds.attrs.get('method_switch_increment') or 'never'}")
+            curves.append(pressure_at(ds, vf_grid))
+            runs.append((law, seed, ds.attrs["status"], wall))
+        rows[law] = np.array(curves)
+    table = xr.Dataset(
+        {"pressure_wavy": (("seed", "volume_fraction"), rows["wavy"], {"units": "Pa"}),
+         "pressure_rigid": (("seed", "volume_fraction"), rows["linear"], {"units": "Pa"}),
+         "gutowski_low": ("volume_fraction", gutowski(vf_grid, VA_BAND[1]), {"units": "Pa"}),
+         "gutowski_high": ("volume_fraction", gutowski(vf_grid, VA_BAND[0]), {"units": "Pa"})},
+        coords={"volume_fraction": vf_grid, "seed": np.arange(args.seeds)},
+        attrs={"waviness_height": HEIGHT, "waviness_span": BETA * HEIGHT,
+               "fiber_diameter": D, "fiber_modulus": E, "V0": V0})
+    table.to_netcdf(out / "compaction.nc")
+    print()
+    print("| Vf | rigid discs (seed model) | wavy model (mean of seeds; min–max) | "
+          "Gutowski, Va 0.83–0.80 | Toll n = 5 / 15 | wavy / Gutowski band |")
+    print("|---|---|---|---|---|---|")
+    for vf in VF_TABLE:
+        i = int(np.argmin(np.abs(vf_grid - vf)))
+        w = rows["wavy"][:, i]
+        r = rows["linear"][:, i]
+        lo, hi = gutowski(vf, VA_BAND[1]), gutowski(vf, VA_BAND[0])
+        mean = np.nanmean(w) if np.isfinite(w).any() else np.nan
+        ratio = (f"{mean / hi:.2f}–{mean / lo:.2f}" if np.isfinite(mean) else "not reached")
+        rigid = (f"{np.nanmean(r):.3g} Pa" if np.isfinite(r).any() else "not reached")
+        print(f"| {vf:.2f} | {rigid} | {_fmt(mean)} ({_fmt(np.nanmin(w))}–{_fmt(np.nanmax(w))}) | "
+              f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(float(toll(vf, 5)))} / {_fmt(float(toll(vf, 15)))} | "
+              f"{ratio} |")
+    _plot(vf_grid, rows, out / "compaction.png")
+    print(f"\nwrote {out / 'compaction.nc'} and {out / 'compaction.png'}")
+    return table
+
+
+def _fmt(p):
+    if not np.isfinite(p):
+        return "–"
+    return f"{p / 1e6:.3g} MPa" if p >= 1e5 else f"{p / 1e3:.3g} kPa"
+
+
+def _plot(vf, rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    ax.fill_between(vf, gutowski(vf, VA_BAND[1]), gutowski(vf, VA_BAND[0]), color="0.8",
+                    label="Gutowski AS4, Va 0.80–0.83")
+    for n, ls in ((5, ":"), (15, "--")):
+        ax.plot(vf, toll(vf, n), "k" + ls, lw=1, label=f"Toll, n = {n} (through Gutowski at 0.60)")
+    for k, curve in enumerate(rows["wavy"]):
+        ax.plot(vf, curve, "C0", lw=1.5, label="wavy model (random packings)" if k == 0 else None)
+    for k, curve in enumerate(rows["linear"]):
+        ax.plot(vf, curve, "C3", lw=1.5, label="rigid discs (seed model)" if k == 0 else None)
+    ax.set_yscale("log")
+    ax.set_ylim(1e1, 1e10)
+    ax.set_xlabel("fibre volume fraction Vf")
+    ax.set_ylabel("pressure F / W [Pa]")
+    ax.set_title("dry AS4 tow, d = 7 µm, Vf0 = 0.5, β = 350")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

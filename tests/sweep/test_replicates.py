@@ -1,0 +1,81 @@
+"""Packing replicates: a design's ``replicates = N`` gives the cube a ``replicate``
+dimension (one random-packing seed each); the fit uses them all, holds out design
+points with all their replicates, and writes the seed-to-seed scatter."""
+import warnings
+
+import numpy as np
+import pytest
+
+from multiscale_tow.law.fit import Law, fit
+from multiscale_tow.sweep import Design, DesignError, run
+
+DESIGN = """
+kind = "grid"
+replicates = 3
+[base.tow]
+semi_axes = [0.08e-3, 0.04e-3]
+packing = "random"
+volume_fraction = 0.55
+symmetry = "full"
+seed = 10
+[base.loading]
+increments = 4
+final_strain = 0.02
+[factors]
+coating_thickness = [2e-6, 4e-6, 6e-6, 8e-6, 10e-6]
+"""
+
+
+@pytest.fixture(scope="module")
+def cube(tmp_path_factory):
+    design = Design.from_toml_text(DESIGN)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return run(design, tmp_path_factory.mktemp("rep") / "c.nc", workers=1, progress=False)
+
+
+def test_the_cube_has_a_replicate_dimension_with_one_seed_each(cube):
+    assert cube.force.dims == ("coating_thickness", "replicate", "strain")
+    assert list(cube.packing_seed.values) == [10, 11, 12]
+    assert int(cube.attrs["replicates"]) == 3
+    assert (cube.status == 1).all()
+    # different seeds are different packings: the curves differ
+    f = cube.force.isel(coating_thickness=0, strain=-1).values
+    assert np.ptp(f) > 1e-3 * np.abs(f).max()
+
+
+def test_the_fit_uses_every_replicate_and_writes_the_scatter(cube):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        law = fit(cube, model="power")
+    sc = law.scatter
+    assert sc["replicates"] == 3
+    # independent: the pressure per replicate, std/mean over replicates, largest over points
+    p = (cube.force / cube.width.isel(strain=0)).transpose("coating_thickness", "replicate",
+                                                          "strain").values
+    rel = p.std(axis=1, ddof=1) / p.mean(axis=1)
+    expected = np.nanmax(rel[:, 1:])
+    assert sc["max_relative_std"] == pytest.approx(expected, rel=1e-9)
+    assert 0 < sc["max_relative_std"] < 1
+    # held-out design points are whole: no replicate of theirs was used
+    held = {pt["coating_thickness"] for pt in law.held_out}
+    assert len(held) == 1                         # 20 % of 5 design points
+    assert law.excluded["used"] == 15
+    # the scatter survives the JSON round trip
+    again = Law.from_json(law.to_json())
+    assert again.scatter["max_relative_std"] == sc["max_relative_std"]
+
+
+def test_replicates_need_a_random_packing_and_no_seed_factor():
+    with pytest.raises(DesignError, match="tow.packing = 'random'"):
+        Design.from_toml_text(DESIGN.replace('packing = "random"', 'packing = "square"'))
+    with pytest.raises(DesignError, match="both set the packing seed"):
+        Design.from_toml_text(DESIGN + '"tow.seed" = [1, 2]\n')
+    with pytest.raises(DesignError, match="integer from 1 to 1000"):
+        Design.from_toml_text(DESIGN.replace("replicates = 3", "replicates = 0"))
+
+
+def test_a_design_without_replicates_has_no_replicate_dimension():
+    d = Design.from_toml_text(DESIGN.replace("replicates = 3\n", ""))
+    assert d.shape == (5,) and "replicate" not in d.points()[0]
+    assert Design.from_toml_text(DESIGN).shape == (5, 3)
