@@ -75,6 +75,7 @@ class Loading:
     increments: int = 50
     stop_at_coating_stress: float = 0.0      #: [Pa]; stop once exceeded, 0 = never
     stop_at_force: float = 0.0               #: [N/m]; stop once exceeded, 0 = never
+    lateral: str = "free"                    #: free (paper) | die: rigid frictionless side walls at the initial width
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,7 @@ _CHOICES = {
     ("tow", "symmetry"): ("quarter", "full"),
     ("contact", "law"): ("linear", "johnson", "wavy"),
     ("coating", "on_rupture"): ("stop", "break"),
+    ("loading", "lateral"): ("free", "die"),
     ("solver", "predictor"): ("secant", "constant"),
     ("solver", "method"): ("newton", "minimise"),
     ("solver", "linear_solver"): ("auto", "qdldl", "superlu"),

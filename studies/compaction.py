@@ -42,12 +42,13 @@ def toll(vf, n, vf_ref=0.60):
     return gutowski(vf_ref, VA_MID) * (np.asarray(vf) / vf_ref) ** n
 
 
-def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30):
+def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30,
+          lateral="die"):
     from multiscale_tow import Scene
     changes = {"tow.fiber_diameter": D, "tow.semi_axes": list(semi_axes),
                "tow.packing": "random", "tow.volume_fraction": V0, "tow.seed": seed,
                "tow.symmetry": "full", "fiber.modulus": E, "fiber.poisson_ratio": NU,
-               "coating.thickness": 0.0,
+               "coating.thickness": 0.0, "loading.lateral": lateral,
                "loading.final_strain": final_strain, "loading.increments": increments}
     if law == "wavy":
         changes.update({"contact.law": "wavy", "contact.waviness_height": HEIGHT,
@@ -55,11 +56,19 @@ def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, incre
     return Scene.paper().replace(changes)
 
 
-def pressure_at(ds, vf_points):
-    """Pressure [Pa] of a solve at the given Vf (interpolated; NaN outside its range)."""
+def pressure_at(ds, vf_points, measure="tow"):
+    """Pressure [Pa] of a solve at the given Vf (interpolated; NaN outside its range).
+
+    ``measure = "tow"``: plate force over the current width against the envelope's Vf
+    (the issue's measure); ``"core"``: the core strip's stress −σ_yy against the core
+    strip's own Vf (material level: what a bundle compaction test measures)."""
     ok = ds.converged.values.astype(bool)
-    vf = ds.volume_fraction.values[ok]
-    p = (ds.force / ds.width).values[ok]
+    if measure == "tow":
+        vf = ds.volume_fraction.values[ok]
+        p = (ds.force / ds.width).values[ok]
+    else:
+        vf = ds.core_volume_fraction.values[ok]
+        p = -ds.core_stress_yy.values[ok]
     order = np.argsort(vf)
     return np.interp(vf_points, vf[order], p[order], left=np.nan, right=np.nan)
 

@@ -128,6 +128,10 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         raise CheckError("the cube has no 'base_scene' attribute: is it a multiscale_tow "
                          "sweep cube?")
     base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
+    if base.loading.lateral != "free":
+        raise CheckError(f"the cube's tows were compressed in a die (loading.lateral = "
+                         f"{base.loading.lateral!r}); the meso model has free sides, so "
+                         "it cannot check this cube")
     stacked, names, chosen, held = select_points(law, cube, points)
     strains = cube.strain.values.astype(float)
     n, m = len(chosen), strains.size

@@ -45,6 +45,19 @@ class PlateProblem:
                 "filament, so a tow needs at least two filament layers across its "
                 f"thickness (tow.semi_axes b = {model.scene.tow.semi_axes[1]} m, "
                 f"d = {d} m)")
+        # a die: rigid frictionless side walls at the initial width (x = 0 is a mirror
+        # in the quarter model, so only the outer wall there)
+        self.die = model.scene.loading.lateral == "die"
+        self.right = float(x[:, 0].max() + d / 2)
+        self.left = -np.inf if model.quarter else float(x[:, 0].min() - d / 2)
+        if self.die:
+            self.on_right = x[:, 0] + d / 2 >= self.right - 1e-9 * d
+            self.on_left = (np.zeros(model.n, bool) if model.quarter
+                            else x[:, 0] - d / 2 <= self.left + 1e-9 * d)
+        else:
+            self.right, self.left = np.inf, -np.inf
+            self.on_right = np.zeros(model.n, bool)
+            self.on_left = np.zeros(model.n, bool)
         self.fixed_sym = np.zeros(2 * model.n, bool)
         self.fixed_sym[0::2] = model.on_x
         self.fixed_sym[1::2] = model.on_y
@@ -73,6 +86,7 @@ class PlateProblem:
     def free(self):
         fixed = self.fixed_sym.copy()
         fixed[1::2] |= self.on_top | self.on_bottom
+        fixed[0::2] |= self.on_left | self.on_right
         return ~fixed
 
     def apply_prescribed(self, u):
@@ -82,24 +96,31 @@ class PlateProblem:
         x[self.model.on_y, 1] = 0.0
         x[self.on_top, 1] = self.top - d / 2
         x[self.on_bottom, 1] = self.bottom + d / 2
+        x[self.on_right, 0] = self.right - d / 2
+        x[self.on_left, 0] = self.left + d / 2
 
     def update_constraints(self, u, g, release):
         """Add filaments that pass a plate; with ``release``, drop those it would pull."""
         d = self.model.d
         x = u.reshape(-1, 2)
         gy = g.reshape(-1, 2)[:, 1]
+        gx = g.reshape(-1, 2)[:, 0]
         tol = 1e-9 * d
         add_top = ~self.on_top & (x[:, 1] + d / 2 > self.top + tol)
         add_bot = ~self.on_bottom & (x[:, 1] - d / 2 < self.bottom - tol)
         if self.model.quarter:          # y = 0 is a symmetry plane, not a plate
             add_bot[:] = False
-        changed = bool(add_top.any() or add_bot.any())
+        add_right = ~self.on_right & (x[:, 0] + d / 2 > self.right + tol)
+        add_left = ~self.on_left & (x[:, 0] - d / 2 < self.left - tol)
+        changed = bool(add_top.any() or add_bot.any() or add_right.any() or add_left.any())
         self.on_top |= add_top
         self.on_bottom |= add_bot
+        self.on_right |= add_right
+        self.on_left |= add_left
         flips = getattr(self, "_flips", None)
         if flips is None:
             flips = self._flips = np.zeros(self.model.n, dtype=np.int64)
-        flips += add_top | add_bot
+        flips += add_top | add_bot | add_right | add_left
         if release and not changed:
             ftol = 1e-9 * max(float(np.abs(gy).max()), self.force_floor)
             # plate force on a filament = g_y: the top plate may only push down (< 0).
@@ -109,10 +130,17 @@ class PlateProblem:
             settled = flips < 3
             drop_top = self.on_top & (gy > ftol) & settled
             drop_bot = self.on_bottom & (gy < -ftol) & settled
-            changed = bool(drop_top.any() or drop_bot.any())
-            flips += drop_top | drop_bot
+            # the walls of a die push inwards only: right wall g_x < 0, left g_x > 0
+            fxtol = 1e-9 * max(float(np.abs(gx).max()), self.force_floor)
+            drop_right = self.on_right & (gx > fxtol) & settled
+            drop_left = self.on_left & (gx < -fxtol) & settled
+            changed = bool(drop_top.any() or drop_bot.any() or drop_right.any()
+                           or drop_left.any())
+            flips += drop_top | drop_bot | drop_right | drop_left
             self.on_top &= ~drop_top
             self.on_bottom &= ~drop_bot
+            self.on_right &= ~drop_right
+            self.on_left &= ~drop_left
         if changed:
             self.apply_prescribed(u)
         return changed
@@ -134,6 +162,17 @@ class PlateProblem:
             if down.any():
                 room = np.maximum((y[down] - d / 2) - self.bottom, 0.0) + reach
                 alpha = min(alpha, float(np.min(room / -dy[down])))
+        if self.die:
+            xx = u.reshape(-1, 2)[:, 0]
+            dx = du.reshape(-1, 2)[:, 0]
+            out = ~self.on_right & (dx > 0)
+            if out.any():
+                room = np.maximum(self.right - (xx[out] + d / 2), 0.0) + reach
+                alpha = min(alpha, float(np.min(room / dx[out])))
+            back = ~self.on_left & (dx < 0) & np.isfinite(self.left)
+            if back.any():
+                room = np.maximum((xx[back] - d / 2) - self.left, 0.0) + reach
+                alpha = min(alpha, float(np.min(room / -dx[back])))
         return alpha
 
     # -- contact lists ------------------------------------------------------------
@@ -243,11 +282,13 @@ class PlateProblem:
 
     # -- history ------------------------------------------------------------------
     def save(self):
-        return (self.on_top.copy(), self.on_bottom.copy(), self.rods, self.top, self.bottom)
+        return (self.on_top.copy(), self.on_bottom.copy(), self.rods, self.top, self.bottom,
+                self.on_left.copy(), self.on_right.copy())
 
     def restore(self, state):
-        on_top, on_bottom, self.rods, self.top, self.bottom = state
+        on_top, on_bottom, self.rods, self.top, self.bottom, on_left, on_right = state
         self.on_top, self.on_bottom = on_top.copy(), on_bottom.copy()
+        self.on_left, self.on_right = on_left.copy(), on_right.copy()
 
 
 class _Pattern:

@@ -31,6 +31,8 @@ VARIABLES = {
     "width": ("m", "deformed tow width", float),
     "thickness": ("m", "deformed tow thickness (plate to plate)", float),
     "volume_fraction": ("1", "fibre volume fraction of the deformed elliptical envelope", float),
+    "core_volume_fraction": ("1", "fibre volume fraction of the core strip (centres within "
+                             "the strip, plate to plate)", float),
     "stress_xx": ("Pa", "tow-averaged (Love-Weber) stress, xx, tension positive", float),
     "stress_yy": ("Pa", "tow-averaged (Love-Weber) stress, yy, tension positive", float),
     "stress_xy": ("Pa", "tow-averaged (Love-Weber) stress, xy", float),

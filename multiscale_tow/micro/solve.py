@@ -124,7 +124,8 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             # the state kept is the last converged sub-step, not this increment's strain:
             # keep the diagnostics, blank the physics
             for key in ("force", "bottom_force", "max_coating_stress", "max_coating_strain",
-                        "width", "thickness", "volume_fraction", "stress_xx", "stress_yy",
+                        "width", "thickness", "volume_fraction", "core_volume_fraction",
+                        "stress_xx", "stress_yy",
                         "stress_xy", "core_stress_xx", "core_stress_yy", "energy",
                         "symmetry_deviation"):
                 rec[key] = np.nan
@@ -200,6 +201,14 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
                                 * (x[prob.on_bottom, 1] - prob.bottom)))
         core_area = h * (prob.top - prob.bottom)
     rec["core_stress_xx"], rec["core_stress_yy"] = core[0] / core_area, core[1] / core_area
+    # fibre volume fraction of the core strip (|x − x_c| < h, plate to plate): the
+    # material-level Vf that goes with the core stress (the envelope's Vf assumes an
+    # ellipse, which a compressed tow is not)
+    xc = 0.0 if model.quarter else 0.5 * (model.X[:, 0].max() + model.X[:, 0].min())
+    inside = np.abs(x[:, 0] - xc) < h
+    fibre = np.pi * d * d / 4 * float(np.sum(1.0 / model.mult[inside]))
+    strip = h * prob.top if model.quarter else 2 * h * (prob.top - prob.bottom)
+    rec["core_volume_fraction"] = fibre / strip
     if prob.rods.size:
         eps = model.rod_terms(prob.rods, x)[5]
         rec["max_coating_strain"] = float(eps.max())

@@ -139,3 +139,40 @@ fiber_diameter = 7e-6
     scenes = [design.scene(p) for p in design.points()]
     assert {s.contact.waviness_height for s in scenes} == {1.5e-6, 2e-6}
     assert {s.contact.waviness_span for s in scenes} == {5e-4, 7e-4}
+
+
+def test_a_die_holds_the_width_and_its_walls_only_push():
+    """loading.lateral = "die": rigid frictionless side walls at the initial width."""
+    scene = wavy_scene(**{"loading.lateral": "die", "coating.thickness": 0.0})
+    from multiscale_tow.micro.model import build_model
+    from multiscale_tow.micro.problem import PlateProblem
+    model = build_model(scene)
+    ds = solve(scene, model=model)
+    assert ds.attrs["status"] == "completed", ds.attrs["message"]
+    x = model.X[:, 0]
+    w0 = x.max() - x.min() + model.d
+    # no filament beyond a wall: the width never exceeds the die's
+    assert np.all(ds.width.values <= w0 * (1 + 1e-6))
+    # uniaxial strain: Vf grows as 1 / (1 - strain) (the width held)
+    vf = ds.volume_fraction.values
+    np.testing.assert_allclose(vf * (1 - ds.strain.values) * ds.width.values / w0, vf[0],
+                               rtol=1e-6)
+    free = solve(wavy_scene(**{"coating.thickness": 0.0}))
+    if free.attrs["status"] == "completed":
+        # confined, the same packing needs at least the pressure of the free tow at the end
+        assert ds.force.values[-1] >= 0.9 * free.force.values[-1]
+    # both walls of the full tow hold filaments from the start
+    prob = PlateProblem(model)
+    assert prob.die and np.isfinite(prob.left) and prob.on_left.any() and prob.on_right.any()
+
+
+def test_the_meso_check_refuses_a_die_cube():
+    import xarray as xr
+    from multiscale_tow.law.fit import Law, Regressors
+    from multiscale_tow.meso.check import CheckError, check
+    law = Law(model="power", target="core", regressors=Regressors((), (), (), ()),
+              coefficients=np.log([[2e6, 1.5]]).T, covariance=np.zeros((2, 2)),
+              validity={"strain": {"min": 0.0, "max": 0.05}})
+    cube = xr.Dataset(attrs={"base_scene": wavy_scene(**{"loading.lateral": "die"}).to_toml()})
+    with pytest.raises(CheckError, match="die"):
+        check(law, cube)
