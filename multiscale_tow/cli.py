@@ -122,8 +122,9 @@ def fit_counts(law, exclude_unstable=False, include_irreproducible=False):
     text = (f"{used - held} fitted, {held} held out, {points - used} excluded "
             f"({', '.join(why)}) of {points} {unit}")
     if reps >= 2:
+        n_held = ex.get("held_out_design_points", len(law.held_out))
         text += (f" ({reps} packing replicates per design point; "
-                 f"{len(law.held_out)} design points held out)")
+                 f"{n_held} design points held out)")
     if not exclude_unstable and ex.get("unstable", 0):
         text += f"; {ex['unstable']} fitted or held out with an indefinite tangent"
     if include_irreproducible and ex.get("irreproducible", 0):

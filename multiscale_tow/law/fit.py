@@ -590,7 +590,8 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
     first = held[np.unique(data.group[held], return_index=True)[1]] if len(held) else held
     law.held_out = [{n: float(data.factors[i, j]) for j, n in enumerate(data.names)}
                     for i in first]
-    law.excluded = data.counts
+    law.excluded = dict(data.counts, held_out=int(len(held)),
+                        held_out_design_points=len(law.held_out))
     law.provenance = dict(data.provenance, fitted=_dt.datetime.now(_dt.timezone.utc)
                           .isoformat(timespec="seconds"))
     # lateral behaviour: W/W0 − 1 = c ε, least squares through the origin, over the

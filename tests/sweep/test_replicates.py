@@ -61,6 +61,12 @@ def test_the_fit_uses_every_replicate_and_writes_the_scatter(cube):
     held = {pt["coating_thickness"] for pt in law.held_out}
     assert len(held) == 1                         # 20 % of 5 design points
     assert law.excluded["used"] == 15
+    # exact counts for the command line: curves held out, and the design points
+    assert law.excluded["held_out"] == 3 and law.excluded["held_out_design_points"] == 1
+    from multiscale_tow.cli import fit_counts
+    assert fit_counts(law).startswith("12 fitted, 3 held out, 0 excluded")
+    assert "of 15 curves (3 packing replicates per design point; 1 design points held " \
+        "out)" in fit_counts(law)
     # the scatter survives the JSON round trip
     again = Law.from_json(law.to_json())
     assert again.scatter["max_relative_std"] == sc["max_relative_std"]
