@@ -185,8 +185,14 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     r, s, *_ = model.pair_terms(pairs, x)
     touching = s < d * (1 - 1e-9)        # not round-off touching of the lattice
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
-    vir = model.virial(x, pairs, prob.rods) * share
-    rec["stress_xx"], rec["stress_yy"], rec["stress_xy"] = vir / area
+    vir = model.virial(x, pairs, prob.rods)
+    # the plate contacts' branch (contact point at the plate), as in the core below
+    # with window 1 everywhere: by equilibrium, stress_yy · area = −F · thickness
+    g_y, top, bot = g[:, 1], prob.on_top, prob.on_bottom
+    vir[1] += float(np.sum(g_y[top] * (prob.top - x[top, 1])))
+    if not model.quarter:
+        vir[1] -= float(np.sum(g_y[bot] * (x[bot, 1] - prob.bottom)))
+    rec["stress_xx"], rec["stress_yy"], rec["stress_xy"] = vir * share / area
     # the core: a tent window over the central strip, through the whole thickness;
     # its plate contacts are included (contact point at the plate)
     h = core_half_width(model)
