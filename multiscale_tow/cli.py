@@ -53,7 +53,8 @@ def _sweep(args):
           f"output {args.output}", file=sys.stderr)
     t0 = __import__("time").perf_counter()
     cube = run(design, args.output, workers=args.workers, scheduler=args.scheduler,
-               force=args.force, progress=not args.quiet and None)
+               force=args.force, progress=not args.quiet and None,
+               retry_failed=args.retry_failed)
     wall = __import__("time").perf_counter() - t0
     print(f"sweep: {cube.attrs['points_done']} done, {cube.attrs['points_failed']} failed, "
           f"{cube.attrs['points_not_run']} not run ({wall:.1f} s); cube {args.output}",
@@ -283,7 +284,8 @@ def _run(args):
     design = Design.from_toml(path) if path else None
     t0 = time.perf_counter()
     paths, times = run_pipeline(design, args.output, workers=args.workers,
-                                progress=not args.quiet and None)
+                                progress=not args.quiet and None,
+                                retry_failed=args.retry_failed, force=args.force)
     print(f"run: done in {time.perf_counter() - t0:.1f} s; index {paths['report.md']}",
           file=sys.stderr)
     cube = open_cube(paths["cube.nc"])
@@ -474,7 +476,12 @@ def build_parser():
                    help="run on a dask.distributed cluster at ADDRESS, or 'local' for a "
                         "LocalCluster of --workers processes")
     p.add_argument("--force", action="store_true",
-                   help="discard finished points made with a different design")
+                   help="discard finished points made with a different design (other "
+                        "factors or scene, another multiscale_tow version, or a changed "
+                        "input file such as a tow.filaments CSV)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="on resume, run the points stored as failed again (by default "
+                        "they are kept as failed)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
 
@@ -566,6 +573,11 @@ def build_parser():
                    help="output folder (default: ./multiscale-tow-out/)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of the sweep (default: CPU count)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="on resume, run the sweep's points stored as failed again")
+    p.add_argument("--force", action="store_true",
+                   help="discard the sweep's finished points when they were made with a "
+                        "different design, multiscale_tow version or input file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 

@@ -38,8 +38,15 @@ def _log(msg):
     print(f"run: {msg}", file=sys.stderr)
 
 
-def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progress=None):
-    """Run the whole pipeline; returns {artefact: path} and the timings."""
+def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progress=None,
+                 retry_failed=False, force=False):
+    """Run the whole pipeline; returns {artefact: path} and the timings.
+
+    ``retry_failed``: the sweep runs the points stored as failed again;
+    ``force``: a design that differs from the one of the parts in ``outdir`` (other
+    factors, scene, package version or input files) discards them instead of being
+    refused.
+    """
     import xarray as xr
     from .law.export import write_abaqus, write_csv, write_lsdyna
     from .meso.check import check
@@ -53,7 +60,8 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
 
     t0 = time.perf_counter()
     cube_path = outdir / "cube.nc"
-    cube = run(design, cube_path, workers=workers, progress=progress, log=_log)
+    cube = run(design, cube_path, workers=workers, progress=progress, log=_log,
+               retry_failed=retry_failed, force=force)
     times["sweep"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

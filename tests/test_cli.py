@@ -162,19 +162,31 @@ def test_refusal_in_a_fresh_process_has_no_traceback(tmp_path):
 
 
 # -- exit status, counts, describe, help ----------------------------------------------
-def test_sweep_with_a_failed_point_exits_3_and_keeps_the_cube(tmp_path, capsys):
+def test_sweep_with_a_failed_point_exits_3_and_keeps_the_cube(tmp_path, capsys,
+                                                            monkeypatch):
     design = tmp_path / "d.toml"
-    # aspect ratio 0.5: semi-axes smaller than the filament -> that point fails
-    design.write_text(small_design("aspect_ratio = [0.5, 2.0]", increments=2,
+    # one Newton iteration: the first increment cannot converge -> that point fails
+    # (a valid scene: invalid ones are refused before any work)
+    design.write_text(small_design('"solver.max_iterations" = [1, 50]', increments=2,
                                    final_strain=0.01))
     cube = tmp_path / "c.nc"
     assert EXIT_FAILED_POINTS == 3
-    assert main(["sweep", str(design), "-o", str(cube), "--workers", "1", "-q"]) == 3
+    args = ["sweep", str(design), "-o", str(cube), "--workers", "1", "-q"]
+    assert main(args) == 3
     assert cube.exists() and "exit status 3" in capsys.readouterr().err
     assert main(["describe", str(cube)]) == 0
     text = capsys.readouterr().out
-    assert "points: 1 done, 1 failed, 0 not run" in text and "factor aspect_ratio" in text
+    assert "points: 1 done, 1 failed, 0 not run" in text
+    assert "factor solver.max_iterations" in text
     assert "force [N/m]" in text and "design file:" in text and "| [factors]" in text
+    # a resume keeps the failed point; --retry-failed runs it (and only it) again
+    calls = tmp_path / "calls.log"
+    monkeypatch.setenv("MULTISCALE_TOW_SWEEP_LOG", str(calls))
+    assert main(args) == 3 and not calls.exists()
+    assert "--retry-failed runs them again" in capsys.readouterr().err
+    assert main(args + ["--retry-failed"]) == 3
+    assert calls.read_text().split() == ["0"]
+    assert "retrying 1 failed point(s)" in capsys.readouterr().err
 
 
 def test_fit_prints_counts_that_add_up(tmp_path, capsys):
@@ -242,19 +254,22 @@ def test_run_exits_3_when_the_sweep_had_failed_points(tmp_path, monkeypatch, cap
     cube.to_netcdf(path)
     seen = {}
 
-    def fake(design, outdir, workers=None, progress=None):
-        seen["design"] = design
+    def fake(design, outdir, workers=None, progress=None, retry_failed=False,
+             force=False):
+        seen["design"], seen["retry_failed"], seen["force"] = design, retry_failed, force
         return {"cube.nc": path, "report.md": tmp_path / "report.md"}, {}
     monkeypatch.setattr(pipeline, "run_pipeline", fake)
     design = tmp_path / "d.toml"
     design.write_text(small_design("aspect_ratio = [2.0, 3.0]"))
     assert main(["run", str(design), "-o", str(tmp_path), "-q"]) == EXIT_FAILED_POINTS
     assert "1 design point(s) failed" in capsys.readouterr().err
-    assert seen["design"] is not None
+    assert seen["design"] is not None and not seen["retry_failed"] and not seen["force"]
     cube.attrs.update(points_done=12, points_failed=0)
     path.unlink()
     cube.to_netcdf(path)
-    assert main(["run", "--design", str(design), "-o", str(tmp_path), "-q"]) == 0
+    assert main(["run", "--design", str(design), "-o", str(tmp_path), "-q",
+                 "--retry-failed", "--force"]) == 0
+    assert seen["retry_failed"] and seen["force"]
 
 
 def test_a_netcdf_that_is_not_a_cube_is_refused(tmp_path, capsys):

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from .design import Design
-from .store import assemble, part_path, read_manifest, write_manifest, write_part
+from .store import (assemble, part_path, part_status, read_manifest, write_manifest,
+                    write_part)
 
 __all__ = ["run", "run_point", "SweepError"]
 
@@ -81,13 +82,15 @@ class _quiet_warnings:
 
 def run(design: Design, output=None, *, workers: int | None = None,
         scheduler: str | None = None, force: bool = False, progress: bool | None = None,
-        log=None):
+        log=None, retry_failed: bool = False):
     """Run (or resume) a design and return its result cube (an ``xarray.Dataset``).
 
     ``output``: the cube's netCDF path; its parts live in ``output + ".parts"``. With
     no output, parts go to a temporary folder and nothing is kept.
     ``workers``: processes (default: CPU count; 1 runs in this process).
     ``scheduler``: a dask.distributed address, or ``"local"`` for a LocalCluster.
+    ``retry_failed``: on resume, run the points stored as failed again (by default a
+    failed point is kept as it is: it failed for a reason that a rerun would meet).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr))
     points = design.points()
@@ -102,10 +105,21 @@ def run(design: Design, output=None, *, workers: int | None = None,
     try:
         _prepare(parts, design, output, force, log)
         todo = [i for i in range(len(points)) if not part_path(parts, i).exists()]
+        if retry_failed:
+            missing = set(todo)
+            again = [i for i in range(len(points))
+                     if i not in missing and part_status(parts, i) == FAILED]
+            if again:
+                log(f"sweep: retrying {len(again)} failed point(s) (--retry-failed)")
+            todo = sorted(set(todo) | set(again))
         if output is not None and not todo and output.exists():
-            log(f"sweep: all {len(points)} points of {output} are done; nothing to do")
             import xarray as xr
-            return xr.open_dataset(output).load()
+            cube = xr.open_dataset(output).load()
+            failed = int(cube.attrs.get("points_failed", 0))
+            log(f"sweep: all {len(points)} points of {output} are done; nothing to do"
+                + (f" ({failed} of them failed: --retry-failed runs them again)"
+                   if failed else ""))
+            return cube
         if len(todo) < len(points):
             log(f"sweep: resuming: {len(points) - len(todo)} of {len(points)} points done")
         _execute(design, points, todo, parts, workers, scheduler, progress)

@@ -17,7 +17,8 @@ if TYPE_CHECKING:
 from ..micro.result import VARIABLES, write_netcdf
 from .design import factor_attrs
 
-__all__ = ["part_path", "write_part", "read_manifest", "write_manifest", "assemble"]
+__all__ = ["part_path", "part_status", "write_part", "read_manifest", "write_manifest",
+           "assemble"]
 
 MANIFEST = "design.json"
 STATUS_MEANINGS = "not_run done failed"
@@ -25,6 +26,16 @@ STATUS_MEANINGS = "not_run done failed"
 
 def part_path(parts: Path, index: int) -> Path:
     return Path(parts) / f"point_{index:06d}.nc"
+
+
+def part_status(parts: Path, index: int) -> int:
+    """The stored status of a point: 0 not stored, 1 done, 2 failed."""
+    path = part_path(parts, index)
+    if not path.exists():
+        return 0
+    import xarray as xr
+    with xr.open_dataset(path) as ds:
+        return int(ds.attrs["sweep_status"])
 
 
 def read_manifest(parts: Path):

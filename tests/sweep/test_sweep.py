@@ -158,3 +158,39 @@ def test_sensitivity_design_records_the_force_spread(tmp_path):
     assert np.isfinite(spread).all() and (spread < 0.01).all()
     plain = run(Design.from_toml_text(SMALL), tmp_path / "p.nc", workers=2, progress=False)
     assert np.isnan(plain.force_spread.values).all()
+
+
+def test_failed_points_are_kept_on_resume_and_run_again_with_retry_failed(
+        tmp_path, monkeypatch):
+    """A point that failed for a passing reason (here a simulated out-of-memory kill of
+    point 0) stays failed on a plain resume and is solved by --retry-failed."""
+    from multiscale_tow.sweep import runner
+    design = Design.from_toml_text(SMALL)
+    out = tmp_path / "c.nc"
+    real = runner.run_point
+
+    def flaky(index, point, design):
+        if index == 0:
+            return index, None, "MemoryError: simulated", 0.0
+        return real(index, point, design)
+    monkeypatch.setattr(runner, "run_point", flaky)
+    first = run(design, out, workers=1, progress=False)
+    assert [int(s) for s in first.status.values.ravel()] == [2, 1, 1, 1]
+    monkeypatch.setattr(runner, "run_point", real)
+    calls = tmp_path / "calls.log"
+    monkeypatch.setenv("MULTISCALE_TOW_SWEEP_LOG", str(calls))
+    said = []
+    again = run(design, out, workers=1, progress=False, log=said.append)
+    assert not calls.exists() and int(again.attrs["points_failed"]) == 1
+    assert "1 of them failed: --retry-failed runs them again" in said[-1]
+    retried = run(design, out, workers=1, progress=False, retry_failed=True,
+                  log=said.append)
+    assert calls.read_text().split() == ["0"]          # only the failed point ran
+    assert "retrying 1 failed point(s)" in " ".join(said)
+    assert (retried.status.values == 1).all()
+    straight = run(design, tmp_path / "s.nc", workers=1, progress=False)
+    np.testing.assert_array_equal(retried.force.values, straight.force.values)
+    # and nothing is left to retry
+    calls.write_text("")
+    run(design, out, workers=1, progress=False, retry_failed=True, log=said.append)
+    assert calls.read_text() == "" and "nothing to do" in said[-1]
