@@ -93,6 +93,7 @@ def run(design: Design, output=None, *, workers: int | None = None,
     failed point is kept as it is: it failed for a reason that a rerun would meet).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr))
+    design.check_points()         # an impossible scene is refused before any work
     points = design.points()
     import tempfile
     tmp = None
@@ -170,6 +171,7 @@ def _execute(design, points, todo, parts, workers, scheduler, progress):
             for i in todo:
                 finish(run_point(i, points[i], design))
         else:
+            _preload_for_fork()
             with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
                 futures = [pool.submit(run_point, i, points[i], design) for i in todo]
                 for fut in as_completed(futures):
@@ -177,6 +179,19 @@ def _execute(design, points, todo, parts, workers, scheduler, progress):
     finally:
         if bar is not None:
             bar.close()
+
+
+def _preload_for_fork():
+    """Load the solver and xarray here when the pool forks its workers: they inherit
+    them instead of each loading them again before its first point (measured: about
+    1 s of CPU per worker, half of it the dask.array that xarray imports on its first
+    Variable when dask is installed). This process needs xarray for the results anyway.
+    """
+    import multiprocessing
+    if multiprocessing.get_start_method() == "fork":
+        import xarray as xr
+        from ..micro import solve  # noqa: F401
+        xr.Variable("point", np.zeros(1))
 
 
 def _run_dask(design, points, todo, scheduler, workers, finish):
