@@ -282,6 +282,12 @@ def _run(args):
         raise Refused(f"two designs given: {args.design} and --design {args.design_option}")
     path = args.design or args.design_option
     design = Design.from_toml(path) if path else None
+    if design is not None and design.string_factors:
+        name = design.string_factors[0]
+        raise Refused(f"factor {name!r} has string levels: run fits a law, which is a "
+                      "function of numeric factors; sweep this design with "
+                      "multiscale-tow sweep, or run one design per level (the factor "
+                      "set in [base])")
     t0 = time.perf_counter()
     paths, times = run_pipeline(design, args.output, workers=args.workers,
                                 progress=not args.quiet and None,
@@ -335,7 +341,8 @@ def describe_cube(ds, path=""):
     for n in names:
         vals = np.unique(stacked[n].values)
         unit = ds[n].attrs.get("units", "") if n in ds else ""
-        shown = ", ".join(f"{v:g}" for v in vals[:8]) + (", ..." if vals.size > 8 else "")
+        shown = ", ".join(f"{v:g}" if vals.dtype.kind in "fiub" else repr(str(v))
+                          for v in vals[:8]) + (", ..." if vals.size > 8 else "")
         lines.append(f"  factor {n}{f' [{unit}]' if unit else ''}: {vals.size} values "
                      f"({shown})")
     status = stacked.status.values.ravel() if "status" in stacked else None

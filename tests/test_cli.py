@@ -302,3 +302,35 @@ def test_fit_counts_with_packing_replicates():
         in fit_counts(law)
     law.excluded["held_out"] = 5            # the fit's own row count wins where given
     assert fit_counts(law).startswith("28 fitted, 5 held out")
+
+
+def test_impossible_levels_and_string_factors_are_refused_before_any_work(
+        tmp_path, capsys, monkeypatch):
+    calls = tmp_path / "calls.log"
+    monkeypatch.setenv("MULTISCALE_TOW_SWEEP_LOG", str(calls))
+    bad = tmp_path / "bad.toml"
+    bad.write_text(small_design('"contact.law" = ["linear", "wavy"]'))
+    cube = tmp_path / "c.nc"
+    _refused(capsys, ["sweep", str(bad), "-o", str(cube), "-q"], "design point 1",
+             "contact.law = 'wavy'", "waviness_height", out=cube)
+    assert not calls.exists() and not (tmp_path / "c.nc.parts").exists()
+    # string levels sweep (test_sweep), but run would fit a law to them: refused first
+    text = tmp_path / "text.toml"
+    text.write_text(small_design('"contact.law" = ["linear", "johnson"]'))
+    _refused(capsys, ["run", str(text), "-o", str(tmp_path / "out"), "-q"],
+             "'contact.law' has string levels", "multiscale-tow sweep")
+    assert not calls.exists() and not (tmp_path / "out").exists()
+    # describe and fit of a cube with string coordinates: one line each, no traceback
+    import xarray as xr
+    c = synthetic_cube("toll")
+    name = c.force.dims[0]
+    c = c.assign_coords({name: [f"level{i}" for i in range(c.sizes[name])]})
+    c.attrs.update(design_fingerprint="0", design="[factors]")
+    path = tmp_path / "s.nc"
+    c.to_netcdf(path)
+    assert main(["describe", str(path)]) == 0
+    assert f"factor {name}: {c.sizes[name]} values ('level0'" in capsys.readouterr().out
+    _refused(capsys, ["fit", str(path), "-o", str(tmp_path / "l.json")],
+             f"factor {name!r} has string levels", "one cube per level",
+             out=tmp_path / "l.json")
+    assert xr.open_dataset(path)[name].dtype.kind in "US"

@@ -113,6 +113,12 @@ def prepare(cube, target="pressure", exclude_unstable=False,
         raise LawError("target = 'core' needs the variable 'core_stress_yy', which this cube "
                        "does not have (it was made by an older multiscale_tow): rerun the sweep")
     stacked, names = stack_points(cube)
+    text = [n for n in names if stacked[n].dtype.kind not in "fiub"]
+    if text:
+        levels = ", ".join(repr(str(v)) for v in dict.fromkeys(cube[text[0]].values))
+        raise LawError(f"factor {text[0]!r} has string levels ({levels}): a law is a "
+                       "function of numeric factors; sweep one cube per level (the "
+                       "factor set in the design's [base]) and fit each")
     n_points = stacked.sizes["point"]
     status = stacked.status.values if "status" in stacked else np.ones(n_points)
     conv = stacked.converged.transpose("point", "strain").values.astype(int)

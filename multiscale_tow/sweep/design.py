@@ -136,8 +136,11 @@ class Design:
                 raise DesignError(f"replicates = {reps}: replicates are packing seeds, so "
                                   "the base scene needs tow.packing = 'random' (and no "
                                   "tow.filaments file)")
-        return cls(kind=kind, base=base_scene, factors=tuple(parsed), samples=int(samples),
-                   seed=int(seed), text=text, sensitivity=sens, replicates=int(reps))
+        design = cls(kind=kind, base=base_scene, factors=tuple(parsed),
+                     samples=int(samples), seed=int(seed), text=text, sensitivity=sens,
+                     replicates=int(reps))
+        design.check_points()
+        return design
 
     @classmethod
     def default(cls) -> "Design":
@@ -201,6 +204,25 @@ class Design:
         """The scene of one design point (raises SceneError if it is impossible)."""
         return apply_factors(self.base, point)
 
+    def check_points(self) -> None:
+        """Build every design point's scene: a level that makes an impossible scene is
+        refused before any work (DesignError naming the point, the key and the value).
+        Replicates only change the packing seed, so design points are enough."""
+        for i, point in enumerate(self.design_points()):
+            try:
+                self.scene(point)
+            except SceneError as exc:
+                where = ", ".join(f"{k} = {_level_text(v)}" for k, v in point.items())
+                raise DesignError(f"design point {i} ({where}) is not a valid scene: "
+                                  f"{exc}") from None
+
+    @property
+    def string_factors(self) -> list[str]:
+        """Factors whose levels are not all numbers (e.g. ``contact.law``): string
+        coordinates of the cube, which no law can be a function of."""
+        return [n for n, levels in self.factors
+                if self.kind == "grid" and not all(_is_number(v) for v in levels)]
+
 
 def _check_factor_name(name, base):
     if name in SHORTHANDS:
@@ -212,6 +234,23 @@ def _check_factor_name(name, base):
     if section == "loading" and key in ("final_strain", "increments"):
         raise DesignError(f"factor {name!r} would change the strain grid of the cube; "
                           "set it in the base scene instead")
+
+
+def _is_number(v):
+    return isinstance(v, (int, float))          # bool included: stored as 0 / 1
+
+
+def _level_text(v):
+    return repr(v) if isinstance(v, str) else str(v)
+
+
+def level_coordinate(levels) -> np.ndarray:
+    """The cube coordinate of a grid factor: floats, or strings (netCDF stores both)
+    when a level is not a number (``contact.law = ["linear", "wavy"]``; a list level
+    is written as its text)."""
+    if all(_is_number(v) for v in levels):
+        return np.asarray(levels, dtype=float)
+    return np.array([v if isinstance(v, str) else str(v) for v in levels], dtype=str)
 
 
 def apply_factors(base: Scene, point: dict[str, Any]) -> Scene:

@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     import xarray as xr
 
 from ..micro.result import VARIABLES, write_netcdf
-from .design import factor_attrs
+from .design import factor_attrs, level_coordinate
 
 __all__ = ["part_path", "part_status", "write_part", "read_manifest", "write_manifest",
            "assemble"]
@@ -105,7 +105,7 @@ def assemble(design, points, parts) -> xr.Dataset:
                 spread[i] = ds.attrs.get("force_spread", np.nan)
     if design.kind == "grid":
         dims = tuple(design.names)
-        coords = {name: (name, np.asarray(levels, dtype=float), factor_attrs(name))
+        coords = {name: (name, level_coordinate(levels), factor_attrs(name))
                   for name, levels in design.factors}
     else:
         dims = ("sample",)

@@ -71,15 +71,70 @@ fiber_modulus = {{ min = 230e9, max = 600e9, log = true }}
         assert len(np.unique(np.floor(u * 8))) == 8
 
 
-def test_impossible_point_is_marked_failed_and_the_rest_filled(tmp_path):
-    text = SMALL.replace("aspect_ratio = [1.5, 2.0]", "aspect_ratio = [0.5, 2.0]")
+def test_a_point_whose_solve_fails_is_marked_failed_and_the_rest_filled(tmp_path):
+    # one Newton iteration: the first increment of that point cannot converge
+    text = SMALL.replace("aspect_ratio = [1.5, 2.0]", '"solver.max_iterations" = [1, 50]')
     cube = run(Design.from_toml_text(text), tmp_path / "c.nc", workers=2, progress=False)
-    bad = cube.sel(aspect_ratio=0.5)
+    bad = cube.sel({"solver.max_iterations": 1})
     assert (bad.status.values == 2).all()
-    assert all("semi_axes" in m for m in bad.error_message.values)
+    assert all("did not converge" in m for m in bad.error_message.values)
     assert np.isnan(bad.force.values).all()
-    good = cube.sel(aspect_ratio=2.0)
+    good = cube.sel({"solver.max_iterations": 50})
     assert (good.status.values == 1).all() and np.isfinite(good.force.values).all()
+
+
+@pytest.mark.parametrize("factors, words", [
+    ("aspect_ratio = [2.0, 0.5]", ["design point 1", "aspect_ratio = 0.5", "semi_axes"]),
+    ('"contact.law" = ["linear", "wavy"]',
+     ["design point 1", "contact.law = 'wavy'", "waviness_height"]),
+    ('coating_thickness = [5e-6, "thick"]',
+     ["design point 1", "coating_thickness = 'thick'", "must be a number"]),
+    ('"tow.packing" = ["square", "diamond"]', ["tow.packing = 'diamond'", "'hexagonal'"]),
+])
+def test_a_level_that_makes_an_impossible_scene_is_refused_before_any_work(
+        tmp_path, monkeypatch, factors, words):
+    text = small_design(factors)
+    with pytest.raises(DesignError) as err:
+        Design.from_toml_text(text)
+    for w in words:
+        assert w in str(err.value), w
+    assert "\n" not in str(err.value)
+    # a design made in code is checked again when it runs: nothing is solved or written
+    import dataclasses
+    good = Design.from_toml_text(small_design("aspect_ratio = [2.0]"))
+    bad = dataclasses.replace(good, factors=(("aspect_ratio", (2.0, 0.5)),))
+    calls = tmp_path / "calls.log"
+    monkeypatch.setenv("MULTISCALE_TOW_SWEEP_LOG", str(calls))
+    with pytest.raises(DesignError, match="design point 1 .aspect_ratio = 0.5."):
+        run(bad, tmp_path / "c.nc", workers=1, progress=False)
+    assert not calls.exists() and not (tmp_path / "c.nc.parts").exists()
+
+
+def test_string_levels_are_string_coordinates_and_the_fit_refuses_them(tmp_path):
+    """Contact law and packing as grid factors: string coordinates of the cube, stored
+    by netCDF, each point the same as its own solve; no law is a function of them."""
+    from multiscale_tow.law.fit import LawError, fit
+    design = Design.from_toml_text(small_design(
+        '"contact.law" = ["linear", "johnson"]\n"tow.packing" = ["square", "hexagonal"]',
+        increments=2, final_strain=0.01))
+    out = tmp_path / "c.nc"
+    cube = run(design, out, workers=2, progress=False)
+    assert cube.force.dims == ("contact.law", "tow.packing", "strain")
+    assert (cube.status.values == 1).all()
+    back = xr.open_dataset(out)
+    assert list(back["contact.law"].values) == ["linear", "johnson"]
+    assert list(back["tow.packing"].values) == ["square", "hexagonal"]
+    point = {"contact.law": "johnson", "tow.packing": "hexagonal"}
+    single = solve(design.scene(point))
+    np.testing.assert_array_equal(back.force.sel(point).values, single.force.values)
+    assert not np.array_equal(back.force.sel({"contact.law": "linear",
+                                              "tow.packing": "hexagonal"}).values,
+                              single.force.values)
+    with pytest.raises(LawError) as err:
+        fit(back)
+    msg = str(err.value)
+    assert "'contact.law'" in msg and "'linear', 'johnson'" in msg
+    assert "numeric factors" in msg and "one cube per level" in msg and "\n" not in msg
 
 
 def test_killed_sweep_resumes_without_recomputing(tmp_path):
