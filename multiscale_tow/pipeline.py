@@ -2,9 +2,11 @@
 reusing finished work.
 
 Every artefact is written into one folder with an index, ``report.md``. A rerun
-reuses what is there: the sweep resumes (or says nothing is left), and the law and
-its exports are rebuilt only when the cube changed (its design fingerprint and
-point counts are recorded in the law's provenance).
+reuses what is there: the sweep resumes (or says nothing is left), and the laws,
+their exports and the check are rebuilt only when the cube changed: the design
+fingerprint (factors, scene, multiscale_tow version, sha256 of the input files) and
+the points done are recorded in each law's provenance, and for the exports and the
+check in ``.reuse.json`` once they are complete.
 
 Two laws are fitted: ``law.json`` to the plate pressure F/W₀ (the tow's compression
 curve) and ``material.json`` to the core stress (``target = "core"``, a material law).
@@ -65,7 +67,10 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     times["sweep"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    key = {"design_fingerprint": cube.attrs.get("design_fingerprint", ""),
+    # the sweep's own fingerprint (factors, scene, package version, input files' hashes)
+    # and what the cube holds: a law, its exports and the check are reused only when
+    # made from the same
+    key = {"design_fingerprint": design.fingerprint,
            "points_done": int(cube.attrs.get("points_done", 0))}
     law_path, mat_path = outdir / "law.json", outdir / "material.json"
     law, fresh = _fit_or_reuse(cube, law_path, key, "pressure")
@@ -85,7 +90,8 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     paths = {"cube.nc": cube_path, "law.json": law_path, "material.json": mat_path}
     exports = [n for n in ARTEFACTS if n not in paths and not n.startswith("check")
                and n != "report.md"]
-    todo = fresh or not all((outdir / n).exists() for n in exports)
+    todo = (fresh or not all((outdir / n).exists() for n in exports)
+            or _stamp(outdir, "exports") != key)
     if todo:
         for stem, lw in (("law", law), ("material", material)):
             paths[f"{stem}.csv"], paths[f"{stem}.csv.json"] = write_csv(
@@ -95,6 +101,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
         paths["fit_curves.png"], paths["fit_cv.png"] = law_figures(law, cube, outdir)
         paths["sweep_force.png"] = sweep_figure(cube, outdir)
         paths["cross_section.png"] = _cross_section(design, outdir)
+        _stamp(outdir, "exports", key)
     else:
         _log("reusing exports and plots")
         for n in exports:
@@ -103,13 +110,15 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
 
     t0 = time.perf_counter()
     check_path = outdir / "check.nc"
-    if not fresh and check_path.exists() and (outdir / "check.png").exists():
+    if (not fresh and check_path.exists() and (outdir / "check.png").exists()
+            and _stamp(outdir, "check") == key):
         _log(f"reusing {check_path}")
         chk = xr.open_dataset(check_path).load()
     else:
         chk = check(material, cube, "held-out")
         write_netcdf(chk, check_path)
         check_figures(chk, outdir)
+        _stamp(outdir, "check", key)
         _log(f"continuum check: max relative force error "
              f"{100 * chk.attrs['max_relative_force_error']:.2f} % on "
              f"{chk.attrs['points_checked']} held-out points -> {check_path}")
@@ -142,6 +151,26 @@ def _cross_section(design, outdir):
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+STAMP = ".reuse.json"
+
+
+def _stamp(outdir, stage, key=None):
+    """The key (design fingerprint, points done) a finished stage was made from, read
+    from ``outdir/.reuse.json``; with ``key``, record it (written after the stage)."""
+    path = Path(outdir) / STAMP
+    try:
+        stamps = json.loads(path.read_text())
+    except (OSError, ValueError):
+        stamps = {}
+    if key is None:
+        return stamps.get(stage)
+    stamps[stage] = key
+    tmp = path.with_suffix(".part")
+    tmp.write_text(json.dumps(stamps))
+    tmp.replace(path)
+    return key
 
 
 def _fit_or_reuse(cube, path, key, target):

@@ -29,3 +29,53 @@ def test_run_produces_every_artefact_and_reuses_them(tmp_path):
     for name, t in mtimes.items():
         if name != "report.md":
             assert (out / name).stat().st_mtime_ns == t, name
+
+
+def _mtimes(out):
+    return {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
+
+
+def test_run_reuses_work_only_of_the_same_fingerprint_and_complete_stages(
+        tmp_path, monkeypatch):
+    """Laws, exports and the check are reused only when made from the design's
+    fingerprint (factors, scene, package version, input files); an upgrade is refused
+    under the old parts unless forced, and then nothing stale is kept."""
+    import json
+
+    import pytest
+
+    import multiscale_tow
+    from multiscale_tow.law.fit import Law
+    from multiscale_tow.pipeline import run_pipeline
+    from multiscale_tow.sweep import Design, SweepError
+    design = Design.from_toml_text(TINY)
+    out = tmp_path / "out"
+    run_pipeline(design, out, workers=2, progress=False)
+    stamps = json.loads((out / ".reuse.json").read_text())
+    assert stamps["exports"]["design_fingerprint"] == design.fingerprint
+    assert Law.from_json(out / "law.json").provenance["design_fingerprint"] \
+        == design.fingerprint
+    before, old = _mtimes(out), design.fingerprint
+    # an interrupted export stage (its stamp missing): exports redone, laws reused
+    del stamps["exports"]
+    (out / ".reuse.json").write_text(json.dumps(stamps))
+    run_pipeline(design, out, workers=2, progress=False)
+    after = _mtimes(out)
+    assert after["law.json"] == before["law.json"]
+    assert after["check.nc"] == before["check.nc"]
+    assert after["law.k"] != before["law.k"] and after["law.csv"] != before["law.csv"]
+    # an upgrade: the old parts are refused, with the reason; --force redoes everything
+    monkeypatch.setattr(multiscale_tow, "__version__", "99.0")
+    new = Design.from_toml_text(TINY)
+    assert new.fingerprint != old
+    with pytest.raises(SweepError, match=r"-> 99.0.*--force"):
+        run_pipeline(new, out, workers=2, progress=False)
+    run_pipeline(new, out, workers=2, progress=False, force=True)
+    forced = _mtimes(out)
+    for name in ("cube.nc", "law.json", "material.json", "law.k", "check.nc"):
+        assert forced[name] != after[name], name
+    for name in ("law.json", "material.json"):
+        assert Law.from_json(out / name).provenance["design_fingerprint"] \
+            == new.fingerprint
+    assert json.loads((out / ".reuse.json").read_text())["check"]["design_fingerprint"] \
+        == new.fingerprint

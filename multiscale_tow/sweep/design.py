@@ -58,6 +58,7 @@ class Design:
     text: str = ""                           # the design as written (provenance)
     sensitivity: bool = False                # rerun each point to measure its force spread
     replicates: int = 0                      # packing seeds per point (0: no replicate dimension)
+    base_file: str = ""                      # the base scene file ("" for an inline [base])
 
     # -- construction -------------------------------------------------------------
     @classmethod
@@ -84,8 +85,10 @@ class Design:
             raise DesignError(f"kind = {kind!r} is not allowed; choose one of {', '.join(KINDS)}")
         source = Path(source) if source else Path.cwd()
         base = data.get("base", {})
+        base_file = ""
         if isinstance(base, str):
             base_scene = Scene.from_toml(source / base)
+            base_file = str((source / base).resolve())
         elif isinstance(base, dict):
             base_scene = Scene.from_dict(base, source=str(source))
         else:
@@ -138,7 +141,7 @@ class Design:
                                   "tow.filaments file)")
         design = cls(kind=kind, base=base_scene, factors=tuple(parsed),
                      samples=int(samples), seed=int(seed), text=text, sensitivity=sens,
-                     replicates=int(reps))
+                     replicates=int(reps), base_file=base_file)
         design.check_points()
         return design
 
@@ -163,10 +166,35 @@ class Design:
 
     @property
     def fingerprint(self) -> str:
-        """Hash of what determines the results (factors, sampling, base scene)."""
+        """Hash of what determines the results: factors, sampling, base scene, the
+        multiscale_tow version, and the content (sha256) of every input file
+        (``input_files``). A new version or a changed CSV is a new design."""
+        from .. import __version__
         key = repr((self.kind, self.factors, self.samples, self.seed, self.base.to_toml(),
-                    self.sensitivity) + ((self.replicates,) if self.replicates else ()))
+                    self.sensitivity) + ((self.replicates,) if self.replicates else ())
+                   + (("multiscale_tow", __version__),
+                      tuple(sorted(self.input_files().items()))))
         return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+    def input_files(self) -> dict[str, str]:
+        """sha256 of every input file the design refers to, by its role: ``"base"``
+        (the base scene file, where ``base`` is a path) and ``"tow.filaments = NAME"``
+        for each filament CSV, of the base scene or of a factor level (NAME as
+        written). A file that cannot be read hashes as ``"missing"``."""
+        files = {}
+        if self.base_file:
+            files["base"] = _sha256(self.base_file)
+        scenes = [self.base]
+        for point in self.design_points():
+            try:
+                scenes.append(self.scene(point))
+            except SceneError:          # refused by check_points; not an input file
+                continue
+        for scene in scenes:
+            path = scene.filaments_path()
+            if path is not None:
+                files.setdefault(f"tow.filaments = {scene.tow.filaments}", _sha256(path))
+        return files
 
     def unit_samples(self) -> np.ndarray:
         from scipy.stats import qmc
@@ -234,6 +262,17 @@ def _check_factor_name(name, base):
     if section == "loading" and key in ("final_strain", "increments"):
         raise DesignError(f"factor {name!r} would change the strain grid of the cube; "
                           "set it in the base scene instead")
+
+
+def _sha256(path) -> str:
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return "missing"
+    return h.hexdigest()
 
 
 def _is_number(v):

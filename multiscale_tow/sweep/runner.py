@@ -138,7 +138,8 @@ def _prepare(parts, design, output, force, log):
     stored = read_manifest(parts)
     if stored is not None and stored != design.fingerprint:
         if not force:
-            raise SweepError(f"the design differs from the one that produced {parts} "
+            raise SweepError(f"the design differs from the one that produced {parts}"
+                             f"{_what_changed(read_manifest(parts, full=True), design)} "
                              "(finished points would be mixed with a new design); "
                              "use --force to discard them and start again")
         shutil.rmtree(parts)
@@ -147,6 +148,21 @@ def _prepare(parts, design, output, force, log):
         log("sweep: design changed: discarded the previous parts (--force)")
     parts.mkdir(parents=True, exist_ok=True)
     write_manifest(parts, design)
+
+
+def _what_changed(old, design):
+    """': multiscale_tow 0.1.0 -> 0.2.0, tow.filaments = a.csv changed', or ''."""
+    from .. import __version__
+    said = []
+    if old.get("version") not in (None, __version__):
+        said.append(f"multiscale_tow {old['version']} -> {__version__}")
+    elif "version" not in old:
+        said.append(f"made before fingerprints held the version (now {__version__})")
+    new = design.input_files()
+    for name, sha in (old.get("input_files") or {}).items():
+        if name in new and new[name] != sha:
+            said.append(f"{name} changed")
+    return ": " + ", ".join(said) if said else ""
 
 
 def _execute(design, points, todo, parts, workers, scheduler, progress):

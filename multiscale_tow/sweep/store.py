@@ -38,11 +38,15 @@ def part_status(parts: Path, index: int) -> int:
         return int(ds.attrs["sweep_status"])
 
 
-def read_manifest(parts: Path):
+def read_manifest(parts: Path, full: bool = False):
+    """The stored design fingerprint (None: no manifest); ``full``: the whole record
+    (fingerprint, design text; newer manifests also the package version and the
+    input files' hashes)."""
     path = Path(parts) / MANIFEST
     if not path.exists():
         return None
-    return json.loads(path.read_text())["fingerprint"]
+    data = json.loads(path.read_text())
+    return data if full else data["fingerprint"]
 
 
 def write_manifest(parts: Path, design):
@@ -51,7 +55,9 @@ def write_manifest(parts: Path, design):
         return
     fd, tmp = tempfile.mkstemp(dir=parts, suffix=".part")
     with os.fdopen(fd, "w") as fh:
-        json.dump({"fingerprint": design.fingerprint, "design": design.text}, fh)
+        from .. import __version__
+        json.dump({"fingerprint": design.fingerprint, "design": design.text,
+                   "version": __version__, "input_files": design.input_files()}, fh)
     os.replace(tmp, path)
 
 

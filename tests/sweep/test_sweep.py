@@ -249,3 +249,88 @@ def test_failed_points_are_kept_on_resume_and_run_again_with_retry_failed(
     calls.write_text("")
     run(design, out, workers=1, progress=False, retry_failed=True, log=said.append)
     assert calls.read_text() == "" and "nothing to do" in said[-1]
+
+
+# -- fingerprints: the package version and the content of every input file -----------
+SCENE_FILE = """
+[tow]
+filaments = "column.csv"
+semi_axes = [0.1e-3, 0.1e-3]
+[coating]
+thickness = 0.0
+[loading]
+final_strain = 0.01
+increments = 2
+"""
+
+
+def _column(path, m, gap=1.0):
+    d = 10e-6
+    np.savetxt(path, [(0.0, gap * j * d) for j in range(m)], delimiter=",", header="x,y",
+               comments="")
+
+
+@pytest.fixture
+def file_design(tmp_path):
+    (tmp_path / "scene.toml").write_text(SCENE_FILE)
+    _column(tmp_path / "column.csv", 4)
+    _column(tmp_path / "other.csv", 3)
+    path = tmp_path / "design.toml"
+    path.write_text('base = "scene.toml"\n[factors]\n'
+                    '"tow.filaments" = ["column.csv", "other.csv"]\n')
+    return path
+
+
+def test_fingerprint_holds_the_version_and_the_input_files(file_design, monkeypatch):
+    import multiscale_tow
+    tmp = file_design.parent
+    first = Design.from_toml(file_design)
+    assert set(first.input_files()) == {"base", "tow.filaments = column.csv",
+                                        "tow.filaments = other.csv"}
+    import hashlib
+    assert first.input_files()["tow.filaments = other.csv"] == hashlib.sha256(
+        (tmp / "other.csv").read_bytes()).hexdigest()
+    fp = first.fingerprint
+    # the same content written again: the same design
+    (tmp / "other.csv").write_bytes((tmp / "other.csv").read_bytes())
+    assert Design.from_toml(file_design).fingerprint == fp
+    # a factor level's CSV changed (one filament moved): another design
+    _column(tmp / "other.csv", 3, gap=1.001)
+    assert Design.from_toml(file_design).fingerprint != fp
+    _column(tmp / "other.csv", 3)
+    assert Design.from_toml(file_design).fingerprint == fp
+    # the base scene file changed
+    (tmp / "scene.toml").write_text(SCENE_FILE + "\n# reviewed\n")
+    assert Design.from_toml(file_design).fingerprint != fp
+    (tmp / "scene.toml").write_text(SCENE_FILE)
+    # the base scene's own CSV (no factor names it)
+    (tmp / "design.toml").write_text('base = "scene.toml"\n[factors]\n'
+                                     'fiber_modulus = [230e9, 300e9]\n')
+    d = Design.from_toml(file_design)
+    assert set(d.input_files()) == {"base", "tow.filaments = column.csv"}
+    fp2 = d.fingerprint
+    _column(tmp / "column.csv", 4, gap=1.001)
+    assert Design.from_toml(file_design).fingerprint != fp2
+    # another package version
+    _column(tmp / "column.csv", 4)
+    monkeypatch.setattr(multiscale_tow, "__version__", "99.0")
+    assert Design.from_toml(file_design).fingerprint != fp2
+
+
+def test_a_changed_csv_or_version_under_existing_parts_is_refused_unless_forced(
+        file_design, monkeypatch):
+    import multiscale_tow
+    tmp = file_design.parent
+    out = tmp / "c.nc"
+    first = run(Design.from_toml(file_design), out, workers=1, progress=False)
+    assert (first.status.values == 1).all()
+    _column(tmp / "other.csv", 3, gap=1.001)
+    with pytest.raises(SweepError, match=r"tow.filaments = other.csv changed.*--force"):
+        run(Design.from_toml(file_design), out, workers=1, progress=False)
+    cube = run(Design.from_toml(file_design), out, workers=1, progress=False, force=True)
+    assert cube.attrs["design_fingerprint"] == Design.from_toml(file_design).fingerprint
+    assert not np.array_equal(cube.force.values[1], first.force.values[1])
+    np.testing.assert_array_equal(cube.force.values[0], first.force.values[0])
+    monkeypatch.setattr(multiscale_tow, "__version__", "99.0")
+    with pytest.raises(SweepError, match=r"multiscale_tow .* -> 99.0"):
+        run(Design.from_toml(file_design), out, workers=1, progress=False)
