@@ -24,14 +24,28 @@ __all__ = ["square", "hexagonal", "random", "from_csv", "filaments", "mirror",
            "boundary_loop"]
 
 PLANE_TOL = 1e-9  #: fraction of d within which a centre lies on a symmetry plane
+#: smallest gap at rest of a random packing with wavy contacts, in waviness heights: a
+#: pair closer than that at rest is nearly a rigid contact (its bending stiffness grows
+#: as 1/gap⁴), and a packer that leaves many pairs at exactly d makes a network of
+#: rigid chains in a soft bundle, which no Newton or descent method here converged past
+#: ~15 % compaction (measured with 0.1: 3 of 3 seeds failed at 12-15 %; 0.3: all
+#: completed to 30 %)
+WAVY_MIN_GAP = 0.3
 
 
-def _inside(x, y, a, b, d):
-    """Centre inside the ellipse shrunk by d/2 (filament inside the tow)."""
+def _inside(x, y, a, b, d, shape="ellipse"):
+    """Centre inside the outline shrunk by d/2 (filament inside the tow)."""
+    if shape == "rectangle":
+        return (np.abs(x) <= a - d / 2 + 1e-12 * d) & (np.abs(y) <= b - d / 2 + 1e-12 * d)
     return (x / (a - d / 2)) ** 2 + (y / (b - d / 2)) ** 2 <= 1.0 + 1e-12
 
 
-def _lattice(a, b, d, quarter, row_height, row_offset):
+def envelope_area(width, thickness, shape="ellipse"):
+    """Area [m²] of the tow's envelope of a given width and thickness."""
+    return width * thickness * (1.0 if shape == "rectangle" else math.pi / 4)
+
+
+def _lattice(a, b, d, quarter, row_height, row_offset, shape="ellipse"):
     nj = int(math.floor((b - d / 2) / row_height)) + 1
     ni = int(math.floor((a - d / 2) / d)) + 2
     pts = []
@@ -40,24 +54,25 @@ def _lattice(a, b, d, quarter, row_height, row_offset):
         off = row_offset * d if j % 2 else 0.0
         i = np.arange(-ni, ni + 1)
         x = i * d + off
-        keep = _inside(x, y, a, b, d)
+        keep = _inside(x, y, a, b, d, shape)
         if quarter:
             keep &= (x >= -PLANE_TOL * d) & (y >= -PLANE_TOL * d)
         pts += [(xx, y) for xx in x[keep]]
     return np.array(pts, dtype=float).reshape(-1, 2)
 
 
-def square(a, b, d, quarter=True):
+def square(a, b, d, quarter=True, shape="ellipse"):
     """The paper's square lattice: centres (i d, j d) inside the tow."""
-    return _lattice(a, b, d, quarter, d, 0.0)
+    return _lattice(a, b, d, quarter, d, 0.0, shape)
 
 
-def hexagonal(a, b, d, quarter=True):
+def hexagonal(a, b, d, quarter=True, shape="ellipse"):
     """Hexagonal close packing, rows along x, a row on y = 0 with a filament on x = 0."""
-    return _lattice(a, b, d, quarter, d * math.sqrt(3) / 2, 0.5)
+    return _lattice(a, b, d, quarter, d * math.sqrt(3) / 2, 0.5, shape)
 
 
-def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_gap=0.0):
+def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_gap=0.0,
+           shape="ellipse"):
     """Non-overlapping random centres at a target fibre volume fraction of the ellipse.
 
     No two centres are closer than ``d + min_gap`` [m] (the wavy contact law asks for a
@@ -69,13 +84,14 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_
     reproducible from ``seed``.
     """
     rng = np.random.default_rng(seed)
-    n_full = int(round(volume_fraction * 4 * a * b / d ** 2))
+    n_full = int(round(volume_fraction * envelope_area(2 * a, 2 * b, shape) / (math.pi * d * d / 4)))
     n = max(1, n_full // 4) if quarter else max(1, n_full)
     ax, by = a - d / 2, b - d / 2
     pts = []
     while len(pts) < n:  # rejection sampling in the (quarter) ellipse
         p = rng.uniform(-1, 1, size=(2 * n, 2))
-        p = p[(p ** 2).sum(1) <= 1]
+        if shape != "rectangle":
+            p = p[(p ** 2).sum(1) <= 1]
         if quarter:
             p = np.abs(p)
         pts.extend(p * (ax, by))
@@ -98,16 +114,19 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_
                             - np.bincount(pairs[:, 0], push[:, k], minlength=len(x)))
         elif grow == 1.0:
             return x
-        x = _project_into(x, ax, by, d, quarter)
+        x = _project_into(x, ax, by, d, quarter, shape)
     raise SceneError(f"tow.volume_fraction = {volume_fraction}: the random packer found no "
                      f"overlap-free arrangement of {n} filaments in {max_sweeps} sweeps; "
                      "lower the volume fraction")
 
 
-def _project_into(x, ax, by, d, quarter):
-    rho = np.sqrt((x[:, 0] / ax) ** 2 + (x[:, 1] / by) ** 2)
-    out = rho > 1
-    x[out] /= rho[out, None]
+def _project_into(x, ax, by, d, quarter, shape="ellipse"):
+    if shape == "rectangle":
+        np.clip(x, (-ax, -by), (ax, by), out=x)
+    else:
+        rho = np.sqrt((x[:, 0] / ax) ** 2 + (x[:, 1] / by) ** 2)
+        out = rho > 1
+        x[out] /= rho[out, None]
     if quarter:
         np.maximum(x, d / 2 * (1 + 1e-6), out=x)
     return x
@@ -159,13 +178,15 @@ def filaments(scene: Scene) -> np.ndarray:
     path = scene.filaments_path()
     if path is not None:
         return from_csv(path, d, quarter)
+    shape = scene.tow.shape
     if scene.tow.packing == "square":
-        return square(a, b, d, quarter)
+        return square(a, b, d, quarter, shape)
     if scene.tow.packing == "hexagonal":
-        return hexagonal(a, b, d, quarter)
-    # wavy contacts: no pair at rest closer than a tenth of the waviness height
-    gap = 0.1 * scene.contact.waviness_height if scene.contact.law == "wavy" else 0.0
-    return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter, min_gap=gap)
+        return hexagonal(a, b, d, quarter, shape)
+    # wavy contacts: no pair at rest closer than a fraction of the waviness height
+    gap = WAVY_MIN_GAP * scene.contact.waviness_height if scene.contact.law == "wavy" else 0.0
+    return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter, min_gap=gap,
+                  shape=shape)
 
 
 def mirror(x, d):

@@ -31,6 +31,7 @@ class SceneError(ValueError):
 @dataclass(frozen=True)
 class Tow:
     semi_axes: tuple[float, float] = (0.8e-3, 0.1e-3)   #: a, b [m]
+    shape: str = "ellipse"                              #: ellipse (paper) | rectangle (half-width a, half-thickness b)
     fiber_diameter: float = 10e-6                       #: [m]
     packing: str = "square"                             #: square | hexagonal | random
     volume_fraction: float = 0.6                        #: random packing target [1]
@@ -101,6 +102,7 @@ _SECTIONS = {"tow": Tow, "fiber": Fiber, "coating": Coating, "contact": Contact,
 _CHOICES = {
     ("tow", "packing"): ("square", "hexagonal", "random"),
     ("tow", "symmetry"): ("quarter", "full"),
+    ("tow", "shape"): ("ellipse", "rectangle"),
     ("contact", "law"): ("linear", "johnson", "wavy"),
     ("coating", "on_rupture"): ("stop", "break"),
     ("loading", "lateral"): ("free", "die"),

@@ -43,11 +43,11 @@ def toll(vf, n, vf_ref=0.60):
 
 
 def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30,
-          lateral="die"):
+          lateral="die", shape="rectangle"):
     from multiscale_tow import Scene
     changes = {"tow.fiber_diameter": D, "tow.semi_axes": list(semi_axes),
                "tow.packing": "random", "tow.volume_fraction": V0, "tow.seed": seed,
-               "tow.symmetry": "full", "fiber.modulus": E, "fiber.poisson_ratio": NU,
+               "tow.symmetry": "full", "tow.shape": shape, "fiber.modulus": E, "fiber.poisson_ratio": NU,
                "coating.thickness": 0.0, "loading.lateral": lateral,
                "loading.final_strain": final_strain, "loading.increments": increments}
     if law == "wavy":

@@ -128,6 +128,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         raise CheckError("the cube has no 'base_scene' attribute: is it a multiscale_tow "
                          "sweep cube?")
     base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
+    if base.tow.shape != "ellipse":
+        raise CheckError(f"tow.shape = {base.tow.shape!r}: the meso model meshes the "
+                         "outline of an elliptical tow only")
     if base.loading.lateral != "free":
         raise CheckError(f"the cube's tows were compressed in a die (loading.lateral = "
                          f"{base.loading.lateral!r}); the meso model has free sides, so "

@@ -30,7 +30,8 @@ VARIABLES = {
     "cutbacks": ("1", "increment halvings after a failed Newton solve", np.int32),
     "width": ("m", "deformed tow width", float),
     "thickness": ("m", "deformed tow thickness (plate to plate)", float),
-    "volume_fraction": ("1", "fibre volume fraction of the deformed elliptical envelope", float),
+    "volume_fraction": ("1", "fibre volume fraction of the deformed envelope (ellipse or "
+                        "rectangle of the current width and thickness, tow.shape)", float),
     "core_volume_fraction": ("1", "fibre volume fraction of the core strip (centres within "
                              "the strip, plate to plate)", float),
     "stress_xx": ("Pa", "tow-averaged (Love-Weber) stress, xx, tension positive", float),

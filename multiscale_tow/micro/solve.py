@@ -17,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .. import packing
 from ..scene import Scene
 from .model import Model, build_model
 from .newton import NewtonOptions, newton
@@ -58,6 +59,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
     rupture_strain = np.nan
     bar = _progress(n_inc, progress)
     u_prev, t_prev = None, None
+    disordered = _disordered(scene)
     t_done = 0.0
     for n, target in enumerate(strains):
         sub, cut = 0, 0
@@ -69,7 +71,20 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             saved, u_saved = prob.save(), u.copy()
             prob.set_strain(t_try)
             if u_prev is not None and scene.solver.predictor == "secant" and t_done > t_prev:
-                u += (u - u_prev) * ((t_try - t_done) / (t_done - t_prev))
+                step_u = (u - u_prev) * ((t_try - t_done) / (t_done - t_prev))
+                if disordered:
+                    # a rearranging packing moves erratically: the extrapolation can push
+                    # filaments into each other or past a plate or wall (then snapped
+                    # back deep into their neighbours). Keep it only when it lowers the
+                    # energy of the start.
+                    prob.apply_prescribed(u)
+                    e_const = prob.energy(u)
+                    trial = u + step_u
+                    prob.apply_prescribed(trial)
+                    if prob.energy(trial) <= e_const:
+                        u[:] = trial
+                else:
+                    u += step_u
             prob.apply_prescribed(u)
             rep = newton(prob, u, opts)
             iters += rep.iterations
@@ -180,7 +195,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
         width = float(x[:, 0].max() - x[:, 0].min() + d)
         rec["plate_contacts"] = int(prob.on_top.sum())
     rec["thickness"], rec["width"] = thickness, width
-    area = np.pi * width * thickness / 4
+    area = packing.envelope_area(width, thickness, model.scene.tow.shape)
     rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
     r, s, *_ = model.pair_terms(pairs, x)
     touching = s < d * (1 - 1e-9)        # not round-off touching of the lattice
@@ -257,11 +272,14 @@ def _switch_method(prob, opts):
     or wavy contacts) and energy descent is left to try. Not with friction (it
     dissipates: no energy to descend), and not on a lattice, where a failure is the
     paper's mechanism and must stay visible."""
-    t = prob.model.scene.tow
-    disordered = (t.packing == "random" or bool(t.filaments)
-                  or prob.model.wavy is not None)
-    return (disordered and opts.method == "newton" and prob.friction is None
-            and prob.plate_friction is None)
+    return (_disordered(prob.model.scene) and opts.method == "newton"
+            and prob.friction is None and prob.plate_friction is None)
+
+
+def _disordered(scene):
+    """A random packing, one from a file, or wavy contacts (not a stick-bonded lattice)."""
+    t = scene.tow
+    return t.packing == "random" or bool(t.filaments) or scene.contact.law == "wavy"
 
 
 def core_half_width(model):
