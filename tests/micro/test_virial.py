@@ -32,7 +32,7 @@ def _integral_and_moment(scene):
     return ds, integral[1:], moment[1:]
 
 
-@pytest.mark.parametrize("case", ["paper quarter", "random full tow"])
+@pytest.mark.parametrize("case", ["paper quarter", "random full tow", "random tow in a die"])
 def test_tow_averaged_stress_times_area_is_minus_force_times_thickness(case):
     if case == "paper quarter":
         scene = Scene.paper().replace({"loading.increments": 5})
@@ -41,6 +41,8 @@ def test_tow_averaged_stress_times_area_is_minus_force_times_thickness(case):
             "tow.packing": "random", "tow.symmetry": "full", "tow.volume_fraction": 0.6,
             "tow.semi_axes": [0.2e-3, 0.1e-3], "tow.seed": 3,
             "loading.final_strain": 0.03, "loading.increments": 5})
+        if case.endswith("die"):      # frictionless side walls push along x only
+            scene = scene.replace({"loading.lateral": "die"})
     ds, integral, moment = _integral_and_moment(scene)
     assert (moment < 0).all()
     np.testing.assert_allclose(integral, moment, rtol=1e-6)
