@@ -14,13 +14,17 @@ process is started (interpreter start-up included):
 * CLI process: ``multiscale-tow micro -q -o RESULT.nc`` to its exit, the netCDF
   written.
 
-Run: ``python studies/bench_imports.py [--repeat 5]``. Prints a Markdown table;
+The processes keep a bytecode cache (a temporary ``PYTHONPYCACHEPREFIX``) even where
+``PYTHONDONTWRITEBYTECODE`` is set, as an installed package has; ``--as-is`` measures
+the environment as it is.
+Run: ``python studies/bench_imports.py [--repeat 5] [--as-is]``. Prints a Markdown table;
 ``-X importtime`` shows where the import time goes.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -45,18 +49,47 @@ sys.exit(main(["micro", "-q", "-o", sys.argv[1]]))
 """
 
 
-def _run(cmd, env=None):
-    t0 = time.time()
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    t1 = time.time()
-    if out.returncode:
-        raise RuntimeError(f"{cmd} failed:\n{out.stderr}")
+def _busy_s():
+    """CPU seconds the whole machine has been busy so far (Linux), or None."""
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(x) for x in fh.readline().split()[1:9]]
+    except OSError:
+        return None
+    return (sum(f) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")
+
+
+#: a run during which other processes kept more than this many cores busy is repeated
+MAX_FOREIGN = 0.1
+FOREIGN = []        # the other load during the runs kept [cores]
+
+
+def _run(cmd, env, tries=20):
+    for _ in range(tries):
+        b0, r0 = _busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.time()
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        t1 = time.time()
+        b1, r1 = _busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
+        if out.returncode:
+            raise RuntimeError(f"{cmd} failed:\n{out.stderr}")
+        if b0 is None:
+            return t0, t1, out
+        own = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+        foreign = max(0.0, (b1 - b0) - own) / (t1 - t0)
+        if foreign <= MAX_FOREIGN:
+            break
+        time.sleep(1)
+    FOREIGN.append(foreign)
     return t0, t1, out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--as-is", action="store_true",
+                    help="run the processes in this environment as it is, without the "
+                         "bytecode cache (see below)")
     args = ap.parse_args(argv)
     py = sys.executable
     cli = shutil.which("multiscale-tow") or os.path.join(os.path.dirname(py),
@@ -65,24 +98,35 @@ def main(argv=None):
            "micro: first Newton iteration": [], "micro: whole CLI process": []}
     with tempfile.TemporaryDirectory() as tmp:
         nc = os.path.join(tmp, "micro.nc")
-        _run([py, "-c", FIRST_NEWTON, nc])              # warm the file cache
+        env = dict(os.environ)
+        if not args.as_is:
+            # an installed package imports from its compiled bytecode; with
+            # PYTHONDONTWRITEBYTECODE set (as in some sandboxes) every process would
+            # compile the package's sources again: keep a bytecode cache for the run
+            env.pop("PYTHONDONTWRITEBYTECODE", None)
+            env["PYTHONPYCACHEPREFIX"] = os.path.join(tmp, "pycache")
+        _run([py, "-c", FIRST_NEWTON, nc], env)          # warm the file and bytecode caches
         for _ in range(args.repeat):
-            t0, t1, _o = _run([py, "-c", "pass"])
+            t0, t1, _o = _run([py, "-c", "pass"], env)
             res["python -c pass"].append(t1 - t0)
-            t0, t1, _o = _run([py, "-c", FLOOR])
+            t0, t1, _o = _run([py, "-c", FLOOR], env)
             res[FLOOR].append(t1 - t0)
-            t0, t1, _o = _run([py, "-c", "import multiscale_tow"])
+            t0, t1, _o = _run([py, "-c", "import multiscale_tow"], env)
             res["import multiscale_tow"].append(t1 - t0)
-            t0, t1, out = _run([py, "-c", FIRST_NEWTON, nc])
+            t0, t1, out = _run([py, "-c", FIRST_NEWTON, nc], env)
             stamp = [ln for ln in out.stderr.splitlines() if ln.startswith("FIRST_NEWTON")]
             res["micro: first Newton iteration"].append(float(stamp[0].split()[1]) - t0)
-            t0, t1, _o = _run([cli, "micro", "-q", "-o", nc])
+            t0, t1, _o = _run([cli, "micro", "-q", "-o", nc], env)
             res["micro: whole CLI process"].append(t1 - t0)
-    print(f"paper scene, fresh process per run, median of {args.repeat}")
+    print(f"paper scene, fresh process per run, median of {args.repeat}"
+          + (", environment as it is" if args.as_is else ", with a bytecode cache"))
     print("| from process start to | wall time [s] |")
     print("|---|---|")
     for k, v in res.items():
         print(f"| {k} | {statistics.median(v):.3f} |")
+    if FOREIGN:
+        print(f"other processes kept up to {max(FOREIGN):.2f} cores busy during the runs "
+              f"kept (runs above {MAX_FOREIGN} cores are repeated)")
 
 
 if __name__ == "__main__":
