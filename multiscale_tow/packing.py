@@ -184,9 +184,21 @@ def filaments(scene: Scene) -> np.ndarray:
     if scene.tow.packing == "hexagonal":
         return hexagonal(a, b, d, quarter, shape)
     # wavy contacts: no pair at rest closer than a fraction of the waviness height
-    gap = WAVY_MIN_GAP * scene.contact.waviness_height if scene.contact.law == "wavy" else 0.0
-    return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter, min_gap=gap,
-                  shape=shape)
+    gap = 0.0
+    if scene.contact.law == "wavy":
+        # ... but no more than lets the packer reach the target (discs of d + gap at an
+        # area fraction of at most 0.72)
+        inner = scene.tow.volume_fraction * a * b / ((a - d / 2) * (b - d / 2))
+        room = d * (math.sqrt(0.72 / inner) - 1)
+        gap = max(0.0, min(WAVY_MIN_GAP * scene.contact.waviness_height, room))
+    while True:
+        try:
+            return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter,
+                          min_gap=gap, shape=shape)
+        except SceneError:
+            if gap < 1e-3 * d:     # no gap left to give up: the target is unreachable
+                raise
+            gap = gap / 2 if gap > 0.01 * d else 0.0   # a dense target: a smaller gap
 
 
 def mirror(x, d):

@@ -32,12 +32,13 @@ def test_paper_energy_equals_the_work_of_the_plates(paper):
 
 
 def test_paper_love_weber_stress_matches_the_plate_virial(paper):
-    # ∫σ_yy dA = −F (distance between the centres touching the two plates)
+    # ∫σ_yy dA = −F T: the plate contacts' branch (centre to plate) is included, so the
+    # lever is the whole thickness, plate to plate
     area = np.pi * paper.width.values * paper.thickness.values / 4
-    lever = paper.thickness.values - 10e-6
+    lever = paper.thickness.values
     lhs = paper.stress_yy.values[1:] * area[1:]
     rhs = -paper.force.values[1:] * lever[1:]
-    np.testing.assert_allclose(lhs, rhs, rtol=1e-4)
+    np.testing.assert_allclose(lhs, rhs, rtol=1e-6)
 
 
 def test_paper_reports_stability_and_coating_belt(paper):
