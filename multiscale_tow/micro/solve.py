@@ -130,8 +130,10 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 cut, step = 0, target - t_done
                 continue
             if cut > scene.solver.max_cutbacks or n == 0:
-                failed = ("failed", f"increment {n} (strain {target:.4g}) did not converge "
-                          f"after {cut - 1} cut-backs: {rep.message}")
+                detail = (f"increment {n} (strain {target:.4g}) did not converge after "
+                          f"{cut - 1} cut-backs: {rep.message}")
+                why = loose_packing(model, prob, u) if disordered else ""
+                failed = ("failed", f"{why}; {detail}" if why else detail)
                 break
             step /= 2
         if failed and failed[0] == "failed":
@@ -265,6 +267,45 @@ def _fall_back(prob, opts):
     factor = getattr(prob, "factoriser", None)
     return (opts.linear_solver != "superlu" and factor is not None
             and factor.kind in ("auto", "qdldl"))
+
+
+#: a load-carrying network of frictionless discs is rigid from about 4 neighbours per
+#: filament (isostatic in 2D; 3 with the stick springs of reference pairs); a packing
+#: whose network has fewer, or many filaments carrying nothing, rearranges
+RIGID_COORDINATION = 3.0
+RATTLER_FRACTION = 0.15
+
+
+def loose_packing(model, prob, u):
+    """A physical diagnosis of a failed increment on a disordered packing ("" if none).
+
+    Counts, at the last converged state, the filaments that carry no load (fewer than two
+    loaded pairs, not held by a plate or wall: rattlers) and the mean number of loaded
+    neighbours of the others. A loose network has no static equilibrium path to follow:
+    its filaments rearrange, which a quasi-static solve cannot do reliably.
+    """
+    x = u.reshape(-1, 2)
+    pairs = prob.pairs(x)
+    _, s, _, dphi, _ = model.pair_terms(pairs, x, energy=False)
+    scale = float(np.abs(dphi).max()) if dphi.size else 0.0
+    if scale <= 0:
+        return ("loose packing: no filament pair carries load, the plate presses a pile "
+                "that does not hold together. Raise tow.volume_fraction, add a coating, "
+                "friction (contact.friction) or a die (loading.lateral = 'die')")
+    loaded = np.abs(dphi) > 1e-6 * scale
+    counts = (np.bincount(pairs.i[loaded], minlength=model.n)
+              + np.bincount(pairs.j[loaded], minlength=model.n))
+    held = prob.on_top | prob.on_bottom | prob.on_left | prob.on_right
+    rattlers = (counts < 2) & ~held
+    frac = float(rattlers.mean())
+    z = float(counts[~rattlers].mean()) if (~rattlers).any() else 0.0
+    if frac < RATTLER_FRACTION and z >= RIGID_COORDINATION:
+        return ""
+    return (f"loose packing: {100 * frac:.0f} % of the filaments carry no load and the "
+            f"others have {z:.2f} loaded neighbours each (a rigid network needs about "
+            f"{RIGID_COORDINATION:g}), so the tow rearranges instead of following a static "
+            "equilibrium path. Raise tow.volume_fraction (a jammed packing), add a coating, "
+            "friction (contact.friction) or a die (loading.lateral = 'die')")
 
 
 def _switch_method(prob, opts):

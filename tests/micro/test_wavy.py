@@ -176,3 +176,29 @@ def test_the_meso_check_refuses_a_die_cube():
     cube = xr.Dataset(attrs={"base_scene": wavy_scene(**{"loading.lateral": "die"}).to_toml()})
     with pytest.raises(CheckError, match="die"):
         check(law, cube)
+
+
+def test_a_loose_packing_stops_with_a_physical_reason():
+    """A tow below the bundle's onset (Vf 0.40 < V0 0.5: most pairs out of range) with a
+    thin belt rearranges: the run must say so, not just "did not converge"."""
+    import warnings
+    from multiscale_tow.micro.model import build_model
+    from multiscale_tow.micro.problem import PlateProblem
+    from multiscale_tow.micro.solve import loose_packing
+    scene = wavy_scene(**{"tow.volume_fraction": 0.40, "coating.thickness": 0.0})
+    model = build_model(scene)
+    prob = PlateProblem(model)
+    u = model.X.ravel().copy()
+    prob.apply_prescribed(u)
+    why = loose_packing(model, prob, u)
+    assert why.startswith("loose packing") and "loading.lateral" in why
+    # and a well-packed one is not diagnosed as loose once compressed
+    ds = solve(wavy_scene(**{"output.fields": ["force", "positions"]}))
+    assert ds.attrs["status"] == "completed"
+    dense = wavy_scene()
+    model = build_model(dense)
+    prob = PlateProblem(model)
+    prob.set_strain(float(ds.strain[-1]))
+    x = np.stack([ds.x.values[-1], ds.y.values[-1]], axis=1)
+    prob.update_constraints(x.ravel().copy(), np.zeros(x.size), release=False)
+    assert loose_packing(model, prob, x.ravel().copy()) == ""
