@@ -114,22 +114,38 @@ def main(argv=None):
     table.to_netcdf(out / "compaction.nc")
     print()
     print("| Vf | rigid discs (seed model) | wavy model (mean of seeds; min–max) | "
-          "Gutowski, Va 0.83–0.80 | Toll n = 5 / 15 | wavy / Gutowski band |")
-    print("|---|---|---|---|---|---|")
+          "Gutowski, Va 0.83–0.80 | inter-lab band (Gutowski mid ± CV 42 %) | "
+          "Toll n = 5 / 15 | wavy / Gutowski band |")
+    print("|---|---|---|---|---|---|---|")
     for vf in VF_TABLE:
         i = int(np.argmin(np.abs(vf_grid - vf)))
         w = rows["wavy"][:, i]
         r = rows["linear"][:, i]
         lo, hi = gutowski(vf, VA_BAND[1]), gutowski(vf, VA_BAND[0])
+        mid = float(gutowski(vf, VA_MID))
         mean = np.nanmean(w) if np.isfinite(w).any() else np.nan
         ratio = (f"{mean / hi:.2f}–{mean / lo:.2f}" if np.isfinite(mean) else "not reached")
         rigid = (f"{np.nanmean(r):.3g} Pa" if np.isfinite(r).any() else "not reached")
         print(f"| {vf:.2f} | {rigid} | {_fmt(mean)} ({_fmt(np.nanmin(w))}–{_fmt(np.nanmax(w))}) | "
-              f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(float(toll(vf, 5)))} / {_fmt(float(toll(vf, 15)))} | "
-              f"{ratio} |")
+              f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(0.58 * mid)}–{_fmt(1.42 * mid)} | "
+              f"{_fmt(float(toll(vf, 5)))} / {_fmt(float(toll(vf, 15)))} | {ratio} |")
+    va = effective_va(vf_grid, np.nanmean(rows["wavy"], axis=0))
+    table.attrs["effective_Va"] = va
+    print(f"\nGutowski's form with V0 = {V0}, β = {BETA} fitted to the wavy model's mean "
+          f"curve (Vf 0.55–0.71) by its Va alone: Va = {va:.3f} (AS4: 0.80–0.83)")
     _plot(vf_grid, rows, out / "compaction.png")
     print(f"\nwrote {out / 'compaction.nc'} and {out / 'compaction.png'}")
     return table
+
+
+def effective_va(vf, p):
+    """Va of Gutowski's law (V0, β fixed) that best fits a curve p(Vf) in log space."""
+    from scipy.optimize import minimize_scalar
+    ok = np.isfinite(p) & (p > 0) & (vf >= 0.55)
+
+    def misfit(va):
+        return float(np.sum((np.log(gutowski(vf[ok], va)) - np.log(p[ok])) ** 2))
+    return float(minimize_scalar(misfit, bounds=(0.72, 0.95), method="bounded").x)
 
 
 def _fmt(p):
@@ -156,7 +172,7 @@ def _plot(vf, rows, path):
     ax.set_xlabel("fibre volume fraction Vf")
     ax.set_ylabel("pressure F / W [Pa]")
     ax.set_title("dry AS4 tow, d = 7 µm, Vf0 = 0.5, β = 350")
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="center right")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -25,17 +25,21 @@ ASPECT = 4.0
 
 
 def cases(limit):
+    """Full and quarter tows of 500-2,000 filaments, quarter tows of 5,000 (a full one
+    takes minutes), every Vf0 and both strains; then more seeds of the small ones."""
     vfs = (0.45, 0.5, 0.55, 0.6, 0.65, 0.7)
-    sizes = (500, 1000, 2000, 5000)
     out = []
-    for k, (size, vf, sym, strain) in enumerate(itertools.product(
-            sizes, vfs, ("quarter", "full"), (0.05, 0.2))):
-        out.append({"filaments": size, "volume_fraction": vf, "symmetry": sym,
-                    "final_strain": strain, "seed": k % 7})
-    # the large ones last, a balanced subset first
-    out.sort(key=lambda c: (c["filaments"], c["seed"]))
+    k = 0
+    for size in (500, 1000, 2000, 5000):
+        for vf, sym, strain in itertools.product(vfs, ("quarter", "full"), (0.05, 0.2)):
+            if size == 5000 and sym == "full":
+                continue
+            out.append({"filaments": size, "volume_fraction": vf, "symmetry": sym,
+                        "final_strain": strain, "seed": k % 7})
+            k += 1
+    base = [c for c in out if c["filaments"] <= 1000]
     while len(out) < limit:          # more seeds of the small cases
-        extra = dict(out[len(out) % 48], seed=100 + len(out))
+        extra = dict(base[len(out) % len(base)], seed=100 + len(out))
         out.append(extra)
     return out[:limit]
 

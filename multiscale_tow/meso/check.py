@@ -24,7 +24,7 @@ from ..micro.model import build_model
 from ..scene import Scene
 from ..sweep.design import apply_factors
 from .material import Material
-from .mesh import polygon_mesh, quarter_outline
+from .mesh import ellipse_outline, polygon_mesh, quarter_outline
 from .solve import compress
 
 __all__ = ["check", "select_points", "material_from_law", "meso_for_scene", "CheckError"]
@@ -68,14 +68,24 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
     X = model.X
     centre = (0.0, 0.0) if model.quarter else (
         0.5 * (X[:, 0].max() + X[:, 0].min()), 0.5 * (X[:, 1].max() + X[:, 1].min()))
-    poly = quarter_outline(X, scene.tow.fiber_diameter, centre)
+    t = scene.tow
+    if t.packing == "random" or t.filaments or scene.contact.law == "wavy":
+        # a disordered packing's upper envelope is a staircase of single filaments: the
+        # continuum is the ellipse that envelops it (where the tow's Vf is measured)
+        poly = ellipse_outline(X, t.fiber_diameter, centre)
+    else:
+        poly = quarter_outline(X, t.fiber_diameter, centre)
     top = float(poly[:, 1].max())
     mesh = polygon_mesh(poly, top / cells_per_thickness)
     return compress(mesh, material, strains, top=top)
 
 
 def select_points(law: Law, cube, points="held-out"):
-    """Indices (into the stacked cube) and factor dicts of the points to check."""
+    """Indices (into the stacked cube) and factor dicts of the points to check.
+
+    Returns ``(stacked, names, chosen, held)``; each entry of ``chosen`` is
+    ``(rows, factors)`` with the stacked rows of one design point (its packing
+    replicates; one row without replicates)."""
     stacked, names = stack_points(cube)
     factors = np.stack([stacked[n].values.astype(float) for n in names], axis=1) \
         if names else np.zeros((stacked.sizes["point"], 0))
@@ -92,10 +102,14 @@ def select_points(law: Law, cube, points="held-out"):
             raise CheckError(f"held-out point {pt} is not in the cube: not the cube the law "
                              "was fitted on")
         held.append(int(hit[0]))
+    # design points: rows with the same factor values are replicates of one point
+    _, first, group = np.unique(factors, axis=0, return_index=True, return_inverse=True)
+    group = np.asarray(group).ravel()
+    held = [int(first[group[i]]) for i in held]
     if points == "held-out":
         chosen = held
     elif points == "all":
-        chosen = list(usable)
+        chosen = sorted({int(first[group[i]]) for i in usable})
     else:
         try:
             k = int(points)
@@ -104,12 +118,18 @@ def select_points(law: Law, cube, points="held-out"):
         if k < 1:
             raise CheckError(f"--points {k}: K must be at least 1")
         chosen = held[:k]
-    chosen = [i for i in chosen if i in set(usable)]
-    if not chosen:
+    ok = set(usable)
+    out = []
+    for i in chosen:
+        rows = np.array([r for r in np.flatnonzero(group == group[i]) if r in ok], int)
+        if rows.size:
+            out.append((rows, {n: float(factors[i, j]) for j, n in enumerate(names)}))
+    if not out:
         raise CheckError("no usable design point to check (the law holds out none, or they "
                          "failed in the sweep): use --points all")
-    return stacked, names, [(i, {n: float(factors[i, j]) for j, n in enumerate(names)})
-                            for i in chosen], set(held)
+    return stacked, names, out, {tuple(f.values()) for i, f in
+                                 ((i, {n: float(factors[i, j]) for j, n in enumerate(names)})
+                                  for i in held)}
 
 
 def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_ratio=None,
@@ -142,15 +162,15 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     W_mi, W_me, C_me = (np.full((n, m), np.nan) for _ in range(3))
     conv = np.zeros((n, m), np.int8)
     wall, cells, status = np.zeros(n), np.zeros(n, np.int32), []
-    for k, (i, f) in enumerate(chosen):
+    F_sd = np.full((n, m), np.nan)
+    for k, (rows, f) in enumerate(chosen):
         t0 = time.perf_counter()
         scene = apply_factors(base, f)
         mat = material_from_law(law, f, shear_ratio=shear_ratio,
                                 lateral_stiffness_ratio=lateral_stiffness_ratio)
         ds = meso_for_scene(scene, mat, strains, cells_per_thickness=cells_per_thickness)
-        micro = stacked.isel(point=i)
-        F_mi[k] = micro.force.values
-        W_mi[k] = micro.width.values
+        # the law stands for the ensemble: the micro force is the mean of the replicates
+        F_mi[k], W_mi[k], F_sd[k] = micro_mean(stacked, rows)
         F_me[k], W_me[k], C_me[k] = ds.force.values, ds.width.values, ds.contact_width.values
         conv[k] = ds.converged.values
         cells[k] = ds.attrs["cells"]
@@ -167,10 +187,14 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     pc = {"point": ("point", np.arange(n))}
     for j, name in enumerate(names):
         pc[name] = ("point", np.array([f[name] for _, f in chosen]))
-    pc["held_out"] = ("point", np.array([i in held for i, _ in chosen]))
+    pc["held_out"] = ("point", np.array([tuple(f.values()) in held for _, f in chosen]))
+    pc["replicates"] = ("point", np.array([len(rows) for rows, _ in chosen], np.int32))
     S = ("point", "strain")
     data = {
-        "force_micro": (S, F_mi, {"units": "N/m", "long_name": "micro plate force, full tow"}),
+        "force_micro": (S, F_mi, {"units": "N/m", "long_name": "micro plate force, full tow "
+                                  "(mean over the point's packing replicates)"}),
+        "force_micro_std": (S, F_sd, {"units": "N/m", "long_name": "standard deviation of "
+                                      "the micro plate force over the replicates (ddof 1)"}),
         "force_meso": (S, F_me, {"units": "N/m", "long_name": "meso plate force, full tow"}),
         "width_micro": (S, W_mi, {"units": "m", "long_name": "micro tow width"}),
         "width_meso": (S, W_me, {"units": "m", "long_name": "meso tow width"}),
@@ -208,6 +232,14 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
                     "core stress",
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def micro_mean(stacked, rows):
+    """Mean plate force, mean width and force std [N/m, m, N/m] of replicate rows."""
+    force = stacked.force.isel(point=rows).transpose("point", "strain").values
+    width = stacked.width.isel(point=rows).transpose("point", "strain").values
+    sd = force.std(axis=0, ddof=1) if len(rows) > 1 else np.full(force.shape[1], np.nan)
+    return force.mean(axis=0), width.mean(axis=0), sd
 
 
 def summary_table(ds) -> str:

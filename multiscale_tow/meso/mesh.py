@@ -71,6 +71,26 @@ def _not_collinear(poly):
     return np.abs(cross) > 1e-9 * np.maximum(scale, 1e-300)
 
 
+def ellipse_outline(X, diameter, centre=(0.0, 0.0), *, points=48):
+    """Counter-clockwise polygon [m] of the quarter of the ellipse that envelops the
+    filament centres ``X`` [m]: semi-axes = the largest |x|, |y| from ``centre`` plus
+    half a diameter (the envelope the tow's Vf is measured on). For disordered
+    packings, whose upper envelope is a jagged staircase of single filaments.
+
+    >>> X = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 1.0]]) * 1e-5
+    >>> p = ellipse_outline(X, 1e-5, points=4) * 1e5
+    >>> np.round(p[[0, 1, -1]], 12).tolist()
+    [[0.0, 0.0], [3.5, 0.0], [0.0, 1.5]]
+    """
+    X = np.asarray(X, float) - np.asarray(centre, float)
+    a = float(np.abs(X[:, 0]).max()) + diameter / 2
+    b = float(np.abs(X[:, 1]).max()) + diameter / 2
+    t = np.linspace(0.0, np.pi / 2, points + 1)
+    arc = np.stack([a * np.cos(t), b * np.sin(t)], axis=1)
+    arc[-1, 0] = 0.0
+    return np.vstack([[0.0, 0.0], arc])
+
+
 def polygon_mesh(polygon, size, *, min_vertex_spacing=None):
     """A FiPy ``Mesh2D`` of triangles filling ``polygon`` [m] with edge length ~``size``
     (see :func:`polygon_triangles`)."""
@@ -120,6 +140,9 @@ def polygon_triangles(polygon, size, *, min_vertex_spacing=None):
     finally:
         if own:
             gmsh.finalize()
+    if len(elem_nodes) == 0 or len(node_tags) == 0:
+        raise MeshError(f"gmsh made no triangles of the outline ({len(poly)} vertices, cell "
+                        f"size {size:.3g} m): the outline is degenerate at this size")
     index = np.zeros(int(node_tags.max()) + 1, np.int64)
     index[node_tags.astype(np.int64)] = np.arange(len(node_tags))
     tri = index[np.asarray(elem_nodes, np.int64).reshape(-1, 3)]

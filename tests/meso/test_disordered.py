@@ -1,0 +1,88 @@
+"""The continuum check on disordered packings: the ellipse that envelops a random
+packing is meshed (its staircase envelope made gmsh return no triangles), and with
+packing replicates the micro force compared is the replicate mean."""
+import warnings
+
+import numpy as np
+import pytest
+
+from multiscale_tow.law.fit import fit
+from multiscale_tow.meso.check import check
+from multiscale_tow.meso.mesh import MeshError, ellipse_outline, polygon_mesh
+from multiscale_tow.sweep import Design, run
+
+DESIGN = """
+kind = "grid"
+replicates = 2
+[base.tow]
+semi_axes = [0.16e-3, 0.04e-3]
+fiber_diameter = 7e-6
+packing = "random"
+volume_fraction = 0.5
+symmetry = "quarter"
+[base.fiber]
+modulus = 234e9
+[base.contact]
+law = "wavy"
+waviness_height = 1.94e-6
+waviness_span = 6.78e-4
+[base.coating]
+thickness = 0.5e-6
+[base.loading]
+final_strain = 0.1
+increments = 10
+[factors]
+coating_thickness = [0.2e-6, 0.4e-6, 0.6e-6, 0.8e-6, 1e-6]
+"""
+
+
+def test_a_thin_random_tow_is_meshed_on_its_envelope_ellipse():
+    rng = np.random.default_rng(1)
+    d = 7e-6
+    X = np.abs(rng.uniform(-1, 1, (60, 2))) * (0.16e-3, 0.02e-3)
+    poly = ellipse_outline(X, d)
+    a, b = poly[:, 0].max(), poly[:, 1].max()
+    assert a == pytest.approx(X[:, 0].max() + d / 2) and b == pytest.approx(X[:, 1].max() + d / 2)
+    mesh = polygon_mesh(poly, b / 8)
+    # the mesh fills the quarter ellipse: π a b / 4 to the polygon's chord error
+    assert float(np.sum(mesh.cellVolumes)) == pytest.approx(np.pi * a * b / 4, rel=2e-3)
+
+
+def test_a_staircase_gmsh_cannot_mesh_is_refused_not_an_empty_mesh():
+    """The upper envelope of a thin random tow (the lattice outline): gmsh made no
+    triangles of it; that is a MeshError now, not an empty mesh and a traceback."""
+    import math
+    from multiscale_tow import Scene
+    from multiscale_tow.meso.mesh import quarter_outline
+    from multiscale_tow.micro.model import build_model
+    d, area = 7e-6, 0.16e-3 * 0.04e-3
+    scene = Scene.paper().replace({
+        "tow.fiber_diameter": d, "tow.semi_axes": [math.sqrt(area * 8), math.sqrt(area / 8)],
+        "tow.packing": "random", "tow.volume_fraction": 0.5, "fiber.modulus": 234e9,
+        "contact.law": "wavy", "contact.waviness_height": 1.94e-6,
+        "contact.waviness_span": 6.78e-4})
+    poly = quarter_outline(build_model(scene).X, d)
+    top = float(poly[:, 1].max())
+    try:
+        mesh = polygon_mesh(poly, top / 8)
+    except MeshError as exc:
+        assert "no triangles" in str(exc)
+    else:                      # a gmsh that meshes it must give a real mesh
+        assert mesh.numberOfCells > 0
+
+
+def test_the_check_of_a_replicate_cube_compares_the_replicate_mean(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cube = run(Design.from_toml_text(DESIGN), tmp_path / "c.nc", workers=1,
+                   progress=False)
+        law = fit(cube, model="power", target="core")
+        ds = check(law, cube, points="all")
+    assert ds.sizes["point"] == 5 and (ds.replicates == 2).all()
+    for k in range(5):
+        h = float(ds.coating_thickness[k])
+        mean = cube.force.sel(coating_thickness=h).mean("replicate").values
+        np.testing.assert_allclose(ds.force_micro.values[k], mean, rtol=1e-12)
+        sd = cube.force.sel(coating_thickness=h).std("replicate", ddof=1).values
+        np.testing.assert_allclose(ds.force_micro_std.values[k], sd, rtol=1e-9, atol=1e-12)
+    assert np.isfinite(ds.max_relative_force_error).all()
