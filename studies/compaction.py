@@ -98,7 +98,8 @@ def main(argv=None):
                                                ds.volume_fraction.values, np.nan)))
             print(f"{law:6s} seed {seed}: {ds.attrs['status']} ({ds.attrs['message']}); "
                   f"{ds.sizes['strain']} increments, Vf {float(ds.volume_fraction[0]):.3f} -> "
-                  f"{reached:.3f}, {wall:.1f} s, method switch at "
+                  f"{reached:.3f}, {ds.attrs['filaments_modelled']} filaments, {wall:.1f} s, "
+                  f"method switch at "
                   f"{ds.attrs.get('method_switch_increment') or 'never'}")
             curves.append(pressure_at(ds, vf_grid))
             runs.append((law, seed, ds.attrs["status"], wall))

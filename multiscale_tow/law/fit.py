@@ -86,6 +86,8 @@ class Data:
 
 
 TARGETS = ("pressure", "stress", "core")
+WEIGHT_FLOOR = 1e-3   #: smallest weight (and floor for the spline's log) relative to a curve's peak
+DIVERGED = 10.0       #: a cross-validated RMS error above this (1,000 %) is reported as diverged
 MESO_SHEAR_RATIO = 0.1   #: stated shear stiffness C66/C22 of the meso material
 SPREAD_LIMIT = 0.01   #: largest force spread of a point used in a fit
 
@@ -440,13 +442,17 @@ def _fit_parametric(model, data, idx, reg):
     rows = np.broadcast_to(np.arange(len(idx))[:, None], p.shape)[good]
     logp = np.log(p[good])
     vf0 = data.vf0[idx][rows]
+    # log residuals weighted by p / max p of the curve: to first order the error the
+    # cross-validation scores (|Δp| / max p), so the near-zero onset of a disordered
+    # tow does not dominate the fit (a floor keeps every strain in it)
+    weight = np.maximum((p / np.max(p, axis=1, keepdims=True))[good], WEIGHT_FLOOR)
 
     def resid(c):
         coef = c.reshape(npar, -1)
         th = np.exp(X @ coef.T)[rows]
         with np.errstate(all="ignore"):
             pm = m.stress(eps_all, th, vf0)
-        return np.where(pm > 0, np.log(np.maximum(pm, 1e-300)) - logp, 50.0)
+        return weight * np.where(pm > 0, np.log(np.maximum(pm, 1e-300)) - logp, 50.0)
 
     best = None
     for start in _starts(model, data, idx):
@@ -459,10 +465,13 @@ def _fit_parametric(model, data, idx, reg):
                             bounds=(-50, 50))
         if best is None or sol.cost < best.cost:
             best = sol
-    J = best.jac
-    dof = max(len(best.fun) - len(best.x), 1)
-    s2 = 2 * best.cost / dof
-    cov = s2 * np.linalg.pinv(J.T @ J)
+    # the weights are not the inverse noise of the data, so the covariance is the
+    # heteroscedasticity-consistent sandwich (HC1), not s² (JᵀJ)⁻¹
+    J, r = best.jac, best.fun
+    n, k = J.shape
+    bread = np.linalg.pinv(J.T @ J)
+    meat = (J * (r * r)[:, None]).T @ J
+    cov = bread @ meat @ bread * (n / max(n - k, 1))
     return best.x.reshape(npar, -1), cov
 
 
@@ -481,8 +490,17 @@ def _starts(model, data, idx):
 def _fit_spline(data, idx, reg):
     X = reg.matrix({n: data.factors[idx, j] for j, n in enumerate(data.names)}, len(idx))
     mask = data.strain > 0
-    p = np.maximum(data.p[idx][:, mask], 1e-300)
-    coef, *_ = np.linalg.lstsq(X, np.log(p), rcond=None)   # (R, K)
+    raw = data.p[idx][:, mask]
+    peak = np.max(raw, axis=1, keepdims=True)
+    # a curve that is still ~0 at a knot (a loose tow before it carries load) has no log:
+    # floor it at WEIGHT_FLOOR of its peak, and weight each knot's regression like the
+    # parametric fits (p / max p)
+    p = np.maximum(raw, WEIGHT_FLOOR * peak)
+    w = np.maximum(raw / peak, WEIGHT_FLOOR)
+    coef = np.empty((X.shape[1], p.shape[1]))
+    for k in range(p.shape[1]):
+        coef[:, k] = np.linalg.lstsq(X * w[:, k:k + 1], np.log(p[:, k]) * w[:, k],
+                                     rcond=None)[0]
     res = np.log(p) - X @ coef
     dof = max(res.shape[0] - X.shape[1], 1)
     s2 = (res ** 2).sum(0) / dof
@@ -519,6 +537,14 @@ def _predict(law, data, idx):
         for r, i in enumerate(idx):
             out[r] = law.stress(data.strain, **{k: v[r] for k, v in fac.items()})
     return out
+
+
+def _fold_errors(law, data, fold):
+    """Errors of a law on held-out rows: against each design point's replicate mean (the
+    law stands for the ensemble; the seed-to-seed scatter is reported on its own)."""
+    groups, first = np.unique(data.group[fold], return_index=True)
+    truth = np.array([data.p[fold][data.group[fold] == g].mean(axis=0) for g in groups])
+    return _curve_errors(_predict(law, data, fold[first]), truth)
 
 
 def _curve_errors(pred, truth):
@@ -565,13 +591,15 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
             if len(rest) == 0:
                 continue
             law = _make_law(m, data, rest, Regressors.from_factors(data.names, data.factors[rest]))
-            errs.append(_curve_errors(_predict(law, data, fold), data.p[fold][:, :]))
+            errs.append(_fold_errors(law, data, fold))
         e = np.concatenate(errs) if errs else np.full((1, data.strain.size), np.nan)
         e = e[:, data.strain > 0]
         with np.errstate(all="ignore"):
             rms, mx = float(np.sqrt(np.nanmean(e ** 2))), float(np.nanmax(e))
-        scores[m] = {"rms_relative_error": rms if np.isfinite(rms) else None,
-                     "max_relative_error": mx if np.isfinite(mx) else None,
+        diverged = not (np.isfinite(rms) and rms <= DIVERGED and np.isfinite(mx))
+        scores[m] = {"rms_relative_error": None if diverged else rms,
+                     "max_relative_error": None if diverged else mx,
+                     "diverged": bool(diverged),
                      "folds": len(folds)}
         laws[m] = _make_law(m, data, train, reg)
     return laws, scores, data, train, held
