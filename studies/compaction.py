@@ -173,7 +173,7 @@ def _plot(vf, rows, path):
     ax.set_xlabel("fibre volume fraction Vf")
     ax.set_ylabel("pressure F / W [Pa]")
     ax.set_title("dry AS4 tow, d = 7 µm, Vf0 = 0.5, β = 350")
-    ax.legend(fontsize=7, loc="center right")
+    ax.legend(fontsize=7, loc="lower right")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
