@@ -32,6 +32,8 @@ import sys
 import tempfile
 import time
 
+from _machine import busy_s  # studies/_machine.py: how busy the machine is
+
 #: what the solver cannot start without (the floor under the first Newton iteration)
 FLOOR = "import numpy, scipy.sparse, scipy.sparse.csgraph, scipy.spatial, qdldl"
 
@@ -45,18 +47,11 @@ def _first(*a, **k):
     return _newton(*a, **k)
 _s.newton = _first
 from multiscale_tow.cli import main
+
 sys.exit(main(["micro", "-q", "-o", sys.argv[1]]))
 """
 
 
-def _busy_s():
-    """CPU seconds the whole machine has been busy so far (Linux), or None."""
-    try:
-        with open("/proc/stat") as fh:
-            f = [int(x) for x in fh.readline().split()[1:9]]
-    except OSError:
-        return None
-    return (sum(f) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")
 
 
 #: a run during which other processes kept more than this many cores busy is repeated
@@ -66,11 +61,11 @@ FOREIGN = []        # the other load during the runs kept [cores]
 
 def _run(cmd, env, tries=20):
     for _ in range(tries):
-        b0, r0 = _busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
+        b0, r0 = busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.time()
         out = subprocess.run(cmd, capture_output=True, text=True, env=env)
         t1 = time.time()
-        b1, r1 = _busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
+        b1, r1 = busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
         if out.returncode:
             raise RuntimeError(f"{cmd} failed:\n{out.stderr}")
         if b0 is None:

@@ -24,6 +24,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from _machine import busy_s  # studies/_machine.py: how busy the machine is
 import warnings
 
 from multiscale_tow import solve
@@ -48,6 +50,7 @@ CHILD = r"""
 import json, os, sys, tempfile, time
 t0 = time.perf_counter()
 from multiscale_tow.sweep import Design, run
+
 design = Design.from_toml_text(sys.argv[1])
 workers = int(sys.argv[2])
 with tempfile.TemporaryDirectory() as tmp:
@@ -61,21 +64,13 @@ print(json.dumps({"run_s": t2 - t1,
 """
 
 
-def _busy_s():
-    """CPU seconds the whole machine has been busy so far (Linux), or None."""
-    try:
-        with open("/proc/stat") as fh:
-            f = [int(x) for x in fh.readline().split()[1:9]]
-    except OSError:
-        return None
-    return (sum(f) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")
 
 
 def _one_run(workers, design):
-    b0, r0, t0 = _busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+    b0, r0, t0 = busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
     out = subprocess.run([sys.executable, "-c", CHILD, design, str(workers)],
                          capture_output=True, text=True, check=True)
-    b1, r1, t1 = _busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+    b1, r1, t1 = busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
     res = json.loads(out.stdout.strip().splitlines()[-1])
     res["process_s"] = t1 - t0          # from before the process starts to its exit
     # CPU time of the process and its (joined) workers: unlike the wall time, hardly

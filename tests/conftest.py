@@ -38,28 +38,27 @@ def _reference_skip(report):
     return next((n for n in REFERENCES if f"could not import '{n}'" in text), None)
 
 
+def _fail_missing_reference(report):
+    """With the variable set, a skip for a missing reference library is a failure."""
+    name = _reference_skip(report) if references_required() else None
+    if name is not None:
+        report.outcome = "failed"
+        report.longrepr = (f"reference library {name!r} is missing and "
+                           "MULTISCALE_TOW_REQUIRE_REFERENCES=1: install the test extras")
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     # tests that call pytest.importorskip directly: with the variable set, a missing
     # reference library turns their skip into a failure
     outcome = yield
-    report = outcome.get_result()
-    name = _reference_skip(report) if references_required() else None
-    if name is not None:
-        report.outcome = "failed"
-        report.longrepr = (f"reference library {name!r} is missing and "
-                           "MULTISCALE_TOW_REQUIRE_REFERENCES=1: install the test extras")
+    _fail_missing_reference(outcome.get_result())
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_make_collect_report(collector):
     outcome = yield
-    report = outcome.get_result()
-    name = _reference_skip(report) if references_required() else None
-    if name is not None:
-        report.outcome = "failed"
-        report.longrepr = (f"reference library {name!r} is missing and "
-                           "MULTISCALE_TOW_REQUIRE_REFERENCES=1: install the test extras")
+    _fail_missing_reference(outcome.get_result())
 
 
 @pytest.fixture
