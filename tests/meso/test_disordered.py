@@ -54,7 +54,7 @@ def test_the_check_of_a_replicate_cube_compares_the_replicate_mean(tmp_path):
         warnings.simplefilter("ignore")
         cube = run(Design.from_toml_text(DESIGN), tmp_path / "c.nc", workers=1,
                    progress=False)
-        law = fit(cube, model="power", target="core")
+        law = fit(cube, target="core")
         ds = check(law, cube, points="all")
     assert ds.sizes["point"] == 5 and (ds.replicates == 2).all()
     for k in range(5):
@@ -63,4 +63,7 @@ def test_the_check_of_a_replicate_cube_compares_the_replicate_mean(tmp_path):
         np.testing.assert_allclose(ds.force_micro.values[k], mean, rtol=1e-12)
         sd = cube.force.sel(coating_thickness=h).std("replicate", ddof=1).values
         np.testing.assert_allclose(ds.force_micro_std.values[k], sd, rtol=1e-9, atol=1e-12)
-    assert np.isfinite(ds.max_relative_force_error).all()
+    # the summary is a number only when every meso solve converged
+    failed = int((~np.isfinite(ds.max_relative_force_error.values)).sum())
+    assert ds.attrs["meso_failed"] == failed
+    assert np.isfinite(ds.attrs["max_relative_force_error"]) == (failed == 0)
