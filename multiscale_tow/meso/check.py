@@ -188,13 +188,14 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     for j, name in enumerate(names):
         pc[name] = ("point", np.array([f[name] for _, f in chosen]))
     pc["held_out"] = ("point", np.array([tuple(f.values()) in held for _, f in chosen]))
-    pc["replicates"] = ("point", np.array([len(rows) for rows, _ in chosen], np.int32))
     S = ("point", "strain")
     data = {
         "force_micro": (S, F_mi, {"units": "N/m", "long_name": "micro plate force, full tow "
                                   "(mean over the point's packing replicates)"}),
         "force_micro_std": (S, F_sd, {"units": "N/m", "long_name": "standard deviation of "
                                       "the micro plate force over the replicates (ddof 1)"}),
+        "replicates": ("point", np.array([len(rows) for rows, _ in chosen], np.int32),
+                       {"units": "1", "long_name": "packing replicates averaged"}),
         "force_meso": (S, F_me, {"units": "N/m", "long_name": "meso plate force, full tow"}),
         "width_micro": (S, W_mi, {"units": "m", "long_name": "micro tow width"}),
         "width_meso": (S, W_me, {"units": "m", "long_name": "meso tow width"}),
