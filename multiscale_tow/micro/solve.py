@@ -274,16 +274,33 @@ def _fall_back(prob, opts):
 #: whose network has fewer, or many filaments carrying nothing, rearranges
 RIGID_COORDINATION = 3.0
 RATTLER_FRACTION = 0.15
+#: wavy law: a packing whose pairs start this close to line contact (in waviness heights),
+#: more than this fraction of them, is diagnosed as dense
+DENSE_GAP = 0.1
+DENSE_FRACTION = 0.2
 
 
 def loose_packing(model, prob, u):
     """A physical diagnosis of a failed increment on a disordered packing ("" if none).
 
-    Counts, at the last converged state, the filaments that carry no load (fewer than two
+    With wavy contacts, a packing most of whose neighbour pairs start in near line
+    contact is *dense* (no bending room). Otherwise it counts, at the last converged state, the filaments that carry no load (fewer than two
     loaded pairs, not held by a plate or wall: rattlers) and the mean number of loaded
     neighbours of the others. A loose network has no static equilibrium path to follow:
     its filaments rearrange, which a quasi-static solve cannot do reliably.
     """
+    if model.wavy is not None and model.bonded.size:
+        # a dense packing: the packer had no room for the gap at rest, pairs start in
+        # near line contact (their stiffness grows as 1/gap⁴): near-rigid chains
+        b = model.bonded
+        g0 = model.wavy.rest_gap(np.linalg.norm(b.sj * model.X[b.j] - model.X[b.i], axis=1))
+        tight = float(np.mean(g0 < DENSE_GAP * model.wavy.height))
+        if tight > DENSE_FRACTION:
+            return (f"dense packing: {100 * tight:.0f} % of the neighbour pairs start within "
+                    f"{DENSE_GAP:g} of the waviness height of line contact, so the tow is a "
+                    "network of near-rigid chains with no bending room. Start from a looser "
+                    "packing (tow.volume_fraction 0.5-0.6) and compress it to the Vf wanted "
+                    "(loading.lateral = 'die' keeps the width)")
     x = u.reshape(-1, 2)
     pairs = prob.pairs(x)
     _, s, _, dphi, _ = model.pair_terms(pairs, x, energy=False)

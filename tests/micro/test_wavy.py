@@ -202,3 +202,22 @@ def test_a_loose_packing_stops_with_a_physical_reason():
     x = np.stack([ds.x.values[-1], ds.y.values[-1]], axis=1)
     prob.update_constraints(x.ravel().copy(), np.zeros(x.size), release=False)
     assert loose_packing(model, prob, x.ravel().copy()) == ""
+
+
+def test_a_dense_wavy_packing_is_diagnosed_before_it_is_solved():
+    """Vf0 0.70: the packer has no room for the gap at rest, most neighbour pairs start
+    in near line contact; the diagnosis says so and what to do instead."""
+    from multiscale_tow.micro.model import build_model
+    from multiscale_tow.micro.problem import PlateProblem
+    from multiscale_tow.micro.solve import loose_packing
+    model = build_model(wavy_scene(**{"tow.volume_fraction": 0.70}))
+    prob = PlateProblem(model)
+    u = model.X.ravel().copy()
+    prob.apply_prescribed(u)
+    why = loose_packing(model, prob, u)
+    assert why.startswith("dense packing") and "tow.volume_fraction" in why
+    # the AS4 packing at Vf0 0.5 keeps its gap at rest: not dense
+    model = build_model(wavy_scene())
+    b = model.bonded
+    g0 = model.wavy.rest_gap(np.linalg.norm(b.sj * model.X[b.j] - model.X[b.i], axis=1))
+    assert g0.min() >= 0.3 * H * (1 - 1e-6)
