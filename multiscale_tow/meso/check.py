@@ -127,9 +127,8 @@ def select_points(law: Law, cube, points="held-out"):
     if not out:
         raise CheckError("no usable design point to check (the law holds out none, or they "
                          "failed in the sweep): use --points all")
-    return stacked, names, out, {tuple(f.values()) for i, f in
-                                 ((i, {n: float(factors[i, j]) for j, n in enumerate(names)})
-                                  for i in held)}
+    # held-out design points by their factor values, in the order of ``names``
+    return stacked, names, out, {tuple(float(v) for v in factors[i]) for i in held}
 
 
 def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_ratio=None,
