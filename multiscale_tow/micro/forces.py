@@ -252,7 +252,36 @@ class WavyContact:
         neg = np.minimum(g, 0.0)
         phi = phi + self.k * (g0 * (-neg) + neg * neg / 2)
         phi = phi + 0.5 * k_sep * np.maximum(g - g0, 0.0) ** 2 + offset * (g - g0)
+        # the rounding of the kink, integrated: the energy is then exactly the primitive
+        # of dphi (without it, a pair resting in near line contact, K(g₀) → k, had its
+        # energy's slope off by up to K(g₀)·w/4 ≈ 40 N/m, far above the loads of a dense
+        # packing at small strain: energy descent and the predictor's energy test failed)
+        phi = phi + self._band_energy(g, g0, k_sep)
         return phi, dphi, ddphi
+
+    def _band_energy(self, g, g0, k_sep):
+        """∫ of (k_sep − K(t))·(r(g₀ − t) − max(g₀ − t, 0)) dt from g₀ + w down to g
+        (Gauss-Legendre, 8 points on each side of g₀, where the bump has its kink)."""
+        w = self.w
+        g, g0 = np.broadcast_arrays(np.asarray(g, float), np.asarray(g0, float))
+        k_sep = np.broadcast_to(np.asarray(k_sep, dtype=float), g.shape)
+        out = np.zeros(g.shape)
+        hit = g < g0 + w
+        if not hit.any():
+            return out
+        gg, r0, ks = g[hit], g0[hit], k_sep[hit]
+        lo = np.clip(gg, r0 - w, r0 + w)
+        xi, wt = np.polynomial.legendre.leggauss(8)
+        total = np.zeros(gg.shape)
+        for p, q in ((np.maximum(lo, r0), r0 + w), (lo, np.maximum(lo, r0))):
+            half = 0.5 * (q - p)
+            t = 0.5 * (p + q)[:, None] + half[:, None] * xi[None, :]
+            delta = r0[:, None] - t
+            bump = (delta + w) ** 2 / (4 * w) - np.maximum(delta, 0.0)
+            kt = self.c_bend / (np.maximum(t, 0.0) ** 4 + self.g_c ** 4)
+            total += half * (((ks[:, None] - kt) * bump) @ wt)
+        out[hit] = -total
+        return out
 
 
 def coating_rod(s, s_ref, axial_stiffness, compression_ratio=0.0, band=KINK_BAND):
