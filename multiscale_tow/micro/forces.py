@@ -57,17 +57,29 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
     hi = lo + 2 * w
     slope = (k_out - k) / (2 * w)
     below, above = gap <= lo, gap >= hi
-    gm = np.clip(gap, lo, hi)
 
     def prim(g):      # ∫ tangent
         return k * g + slope * (g - lo) ** 2 / 2
 
-    f_band = k_out * hi - (prim(hi) - prim(gm))
     f_lo = k_out * hi - (prim(hi) - prim(lo))
+    if not energy:
+        # the same values, the band (a few pairs at most) evaluated on its pairs only
+        f = np.where(above, k_out * gap, f_lo + k * (gap - lo))
+        stiff = np.where(above, k_out, k)
+        inside = np.flatnonzero(~(below | above))
+        if inside.size:
+            gm, lo_b, sl_b = gap[inside], lo[inside], slope[inside]
+            hi_b, ko_b = hi[inside], k_out[inside]
+
+            def prim_b(g):
+                return k * g + sl_b * (g - lo_b) ** 2 / 2
+            f[inside] = ko_b * hi_b - (prim_b(hi_b) - prim_b(gm))
+            stiff[inside] = k + sl_b * (gm - lo_b)
+        return None, f, stiff
+    gm = np.clip(gap, lo, hi)
+    f_band = k_out * hi - (prim(hi) - prim(gm))
     f = np.where(above, k_out * gap, np.where(below, f_lo + k * (gap - lo), f_band))
     stiff = np.where(above, k_out, np.where(below, k, k + slope * (gm - lo)))
-    if not energy:
-        return None, f, stiff
 
     def prim2(g):     # ∫∫ tangent
         return k * g * g / 2 + slope * (g - lo) ** 3 / 6

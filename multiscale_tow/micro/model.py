@@ -166,7 +166,7 @@ class Model:
                                             self.scene.coating.compression_ratio)
         return r, s, phi, dphi, ddphi, eps
 
-    def stick_terms(self, pairs, x):
+    def stick_terms(self, pairs, x, r=None):
         """Elastic stick spring of bonded pairs: ½ k_t ((r − r₀)·n₀⊥)², r₀ the reference."""
         cache = getattr(self, "_stick_cache", None)
         if cache is None or cache[0] is not pairs.i:
@@ -174,7 +174,8 @@ class Model:
             n = np.stack([-r0[:, 1], r0[:, 0]], axis=1) / np.linalg.norm(r0, axis=1)[:, None]
             self._stick_cache = cache = (pairs.i, r0, n)
         _, r0, n = cache
-        r = pairs.sj * x[pairs.j] - x[pairs.i]
+        if r is None:
+            r = pairs.sj * x[pairs.j] - x[pairs.i]
         slip = np.einsum("ij,ij->i", r - r0, n)
         return n, slip
 
@@ -185,34 +186,8 @@ class Model:
         ``(dofs (E, 4), grad (E, 4), hess (E, 4, 4) or None)``; the element dofs are
         (x_i, y_i, x_j, y_j) and ``r = s_j x_j − x_i``.
         """
-        total = 0.0 if energy else None
-        blocks = []
-        sets = []
-        for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
-            if not elems.size:
-                continue
-            r, s, phi, dphi, ddphi = terms(elems, x, energy=energy)[:5]
-            w = elems.w
-            if energy:
-                total += float(np.dot(w, phi))
-            safe = np.maximum(s, 1e-12 * self.d)
-            t = r / safe[:, None]
-            kmat = None
-            if tangent:
-                # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
-                a, b = w * ddphi, w * dphi / safe
-                kmat = (a - b)[:, None, None] * t[:, :, None] * t[:, None, :]
-                kmat[:, 0, 0] += b
-                kmat[:, 1, 1] += b
-            sets.append((elems, (w * dphi)[:, None] * t, kmat))
-        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
-            bp = self.bonded
-            n, slip = self.stick_terms(bp, x)
-            if energy:
-                total += float(np.dot(bp.w, 0.5 * self.k_t * slip ** 2))
-            kmat = ((bp.w * self.k_t)[:, None, None] * n[:, :, None] * n[:, None, :]
-                    if tangent else None)
-            sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, kmat))
+        total, sets = self.sym_terms(x, pairs, rods, tangent=tangent, energy=energy)
+        sets = [(e, f, _kmat(k3) if k3 is not None else None) for e, f, k3 in sets]
         if friction is not None:
             fb = friction.block(pairs, x, tangent)
             if fb is not None:
@@ -220,12 +195,60 @@ class Model:
                 if energy:
                     total += stored
                 sets.append((sub, force, kmat))
+        blocks = []
         for elems, f, kmat in sets:
             dofs, sv, svsv = self._layout(elems)
             grad = np.tile(f, (1, 2)) * sv
             hess = svsv * np.tile(kmat, (1, 2, 2)) if tangent else None
             blocks.append((dofs, grad, hess))
         return total, blocks
+
+    def sym_terms(self, x, pairs, rods, tangent=True, energy=True, bonded_first=False):
+        """The frictionless interactions, per kind: ``(elements, f (E, 2), k3)``.
+
+        ``f = w φ' t`` is dE/dr (r = s_j x_j − x_i) and ``k3 = (kxx, kxy, kyy)`` (three
+        arrays, or None without ``tangent``) the symmetric d²E/dr², from which the
+        element's 4 × 4 Hessian is ``s_a s_b k[a % 2, b % 2]`` with the end signs
+        ``s = (−1, −1, s_jx, s_jy)``. Returns (energy or None, list of sets): pairs,
+        coating rods, the stick springs of bonded pairs, in that order.
+        ``bonded_first``: ``pairs`` starts with ``self.bonded`` (the solver's lists),
+        whose separation vectors the stick springs then reuse.
+        """
+        total = 0.0 if energy else None
+        sets = []
+        r_bonded = None
+        for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
+            if not elems.size:
+                continue
+            r, s, phi, dphi, ddphi = terms(elems, x, energy=energy)[:5]
+            if bonded_first and elems is pairs:
+                r_bonded = r[:self.bonded.size]
+            w = elems.w
+            if energy:
+                total += _sum(w * phi)
+            safe = np.maximum(s, 1e-12 * self.d)
+            tx, ty = r[:, 0] / safe, r[:, 1] / safe
+            k3 = None
+            if tangent:
+                # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
+                a, b = w * ddphi, w * dphi / safe
+                c = a - b
+                cx = c * tx
+                k3 = (cx * tx + b, cx * ty, c * ty * ty + b)
+            wd = w * dphi
+            sets.append((elems, np.stack([wd * tx, wd * ty], axis=1), k3))
+        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+            bp = self.bonded
+            n, slip = self.stick_terms(bp, x, r_bonded)
+            if energy:
+                total += _sum(bp.w * (0.5 * self.k_t * slip ** 2))
+            k3 = None
+            if tangent:
+                wk = bp.w * self.k_t
+                wx = wk * n[:, 0]
+                k3 = (wx * n[:, 0], wx * n[:, 1], wk * n[:, 1] * n[:, 1])
+            sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, k3))
+        return total, sets
 
     def _layout(self, elems):
         """Element dofs and end signs of an interaction list (cached per list)."""
@@ -300,8 +323,21 @@ class Model:
 
 
 def _dyad(f, r):
-    return np.array([np.dot(f[:, 0], r[:, 0]), np.dot(f[:, 1], r[:, 1]),
-                     0.5 * (np.dot(f[:, 0], r[:, 1]) + np.dot(f[:, 1], r[:, 0]))])
+    # not np.dot (BLAS): on the busy 2-core machine one dot product of 24,000 entries
+    # took 20 ms (measured; OpenBLAS's threads waiting for a core), this 0.1 ms
+    return np.array([_sum(f[:, 0] * r[:, 0]), _sum(f[:, 1] * r[:, 1]),
+                     0.5 * (_sum(f[:, 0] * r[:, 1]) + _sum(f[:, 1] * r[:, 0]))])
+
+
+def _sum(v):
+    """Sum of a 1D array without BLAS (pairwise summation; see ``_dyad``)."""
+    return float(np.add.reduce(v))
+
+
+def _kmat(k3):
+    """(E, 2, 2) matrices from their three components (kxx, kxy, kyy)."""
+    kxx, kxy, kyy = k3
+    return np.stack([np.stack([kxx, kxy], axis=1), np.stack([kxy, kyy], axis=1)], axis=1)
 
 
 def _images_near_planes(x, on_x, on_y, cutoff):

@@ -137,7 +137,10 @@ class Factoriser:
 
     def __call__(self, mat, diag_shift=0.0, symmetric=True):
         """Factorise ``mat + diag_shift·I`` (``mat`` CSC with sorted indices and every
-        diagonal entry stored, as the problem builds it)."""
+        diagonal entry stored, as the problem builds it, or the problem's
+        ``UpperTangent``)."""
+        if hasattr(mat, "pattern"):
+            return self._upper(mat, diag_shift, symmetric)
         if self.kind == "superlu" or not symmetric:
             return inertia(self._shifted(mat, diag_shift))
         # the upper triangle without the stored zeros (rows and columns of prescribed
@@ -165,6 +168,7 @@ class Factoriser:
                 np.array_equal(self._up[0], up_rows) and np.array_equal(self._up[1], up_indptr)):
             self._solver = None
         self._up = (up_rows, up_indptr)
+        self._struct = None
         try:
             if self._solver is None:
                 self._solver = self._qdldl.Solver(upper, upper=True)
@@ -177,6 +181,52 @@ class Factoriser:
         if not np.all(np.isfinite(d)) or np.any(d == 0):
             self._solver = None
             return inertia(self._shifted(mat, diag_shift))
+        return self._solver, int(np.count_nonzero(d < 0))
+
+    def _upper(self, T, diag_shift, symmetric):
+        """qdldl on an ``UpperTangent``: the symbolic analysis (AMD ordering,
+        elimination tree) is kept while the nonzeros stay within the structure it was
+        made for; a new nonzero (a contact that closes, a filament that leaves a
+        plate) adds to that structure and redoes it. Stored zeros of the structure
+        cost some fill; a symbolic analysis costs about 4 numeric factorisations."""
+        if self.kind == "superlu" or not symmetric:
+            return inertia(self._shifted(T.full(), diag_shift))
+        p = T.pattern
+        nz = T.data != 0
+        nz[p.diag_slot] = True
+        st = getattr(self, "_struct", None)
+        if st is None or st[0] is not p or (nz & ~st[1]).any():
+            mask = nz if st is None or st[0] is not p else (nz | st[1])
+            if T.near is not None:
+                mask |= T.near()
+            self.analyses = getattr(self, "analyses", 0) + 1
+            sel = np.flatnonzero(mask)
+            counts = np.bincount(p.col[sel], minlength=p.n_dof)
+            indptr = np.concatenate([[0], np.cumsum(counts)])
+            # the diagonal's place among the kept slots
+            pos = np.full(p.nnz, -1, dtype=np.int64)
+            pos[sel] = np.arange(len(sel))
+            st = self._struct = (p, mask, sel, p.row[sel], indptr, pos[p.diag_slot])
+            self._solver = None
+        _, _, sel, rows, indptr, dpos = st
+        data = T.data[sel]
+        if diag_shift:
+            data[dpos] += diag_shift
+        upper = sp.csc_matrix((data, rows, indptr), shape=T.shape)
+        try:
+            if self._solver is None:
+                self._solver = self._qdldl.Solver(upper, upper=True)
+            else:
+                self._solver.update(upper, upper=True)
+            d = self._solver.factors()[1]
+        except Exception:              # zero pivot or a failed factorisation
+            self._solver = None
+            self._struct = None
+            return inertia(self._shifted(T.full(), diag_shift))
+        if not np.all(np.isfinite(d)) or np.any(d == 0):
+            self._solver = None
+            self._struct = None
+            return inertia(self._shifted(T.full(), diag_shift))
         return self._solver, int(np.count_nonzero(d < 0))
 
     @staticmethod
@@ -200,13 +250,17 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         factor = problem.factoriser = Factoriser(opts.linear_solver)
     symmetric = getattr(problem, "symmetric", True)
     need_energy = opts.method == "minimise"
-    energy, g, K = problem.evaluate(u, energy=need_energy)
+    evaluate = problem.evaluate
+    if getattr(problem, "symmetric", False):
+        # the upper triangle is all the LDLᵀ needs (SuperLU gets the whole matrix)
+        def evaluate(v, energy=True):
+            return problem.evaluate(v, energy=energy, upper=True)
+    energy, g, K = evaluate(u, energy=need_energy)
     res = np.inf
-    eye = None
     history = []      # merits of the last iterations (non-monotone line search)
     for it in range(1, opts.max_iterations + 1):
         if problem.update_constraints(u, g, release=False):
-            energy, g, K = problem.evaluate(u, energy=need_energy)
+            energy, g, K = evaluate(u, energy=need_energy)
         free = problem.free
         gf = np.where(free, g, 0.0)
         scale = max(float(np.max(np.abs(g))) if g.size else 0.0, problem.force_floor)
@@ -217,19 +271,15 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         # the floor is the round-off of the force sums (problem.force_floor)
         if res <= opts.tolerance or res_abs <= problem.force_floor:
             if problem.update_constraints(u, g, release=True):
-                energy, g, K = problem.evaluate(u, energy=need_energy)
+                energy, g, K = evaluate(u, energy=need_energy)
                 continue
             report = StepReport(True, it - 1, res, energy=energy if need_energy else np.nan)
             if opts.stability and free.any():
-                if eye is None:
-                    eye = sp.eye(K.shape[0], format="csc")
                 report.negative_eigenvalues = factor(K, opts.stability_shift * k,
                                                      symmetric)[1]
             return report
         if not free.any():
             return StepReport(True, it - 1, res)
-        if eye is None:
-            eye = sp.eye(K.shape[0], format="csc")
         for _ in range(30):
             lu, nneg = factor(K, shift * k, symmetric)
             if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
@@ -257,16 +307,16 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
                 du *= alpha
                 shrink *= alpha
         if opts.method == "minimise":
-            slope = float(np.dot(g, du))
+            slope = float(np.add.reduce(g * du))
             merit0 = energy
         else:
-            merit0 = 0.5 * float(np.dot(gf, gf))
+            merit0 = 0.5 * float(np.add.reduce(gf * gf))
             slope = -2 * merit0 * shrink
         history = (history + [merit0])[-opts.nonmonotone:]
         ref = max(history)
         # the full step is tried with a complete evaluation, reused when accepted
         trial = u + du
-        e_t, g_t, K_t = problem.evaluate(trial, energy=need_energy)
+        e_t, g_t, K_t = evaluate(trial, energy=need_energy)
         merit_t = e_t if need_energy else 0.5 * float(np.sum(np.where(free, g_t, 0.0) ** 2))
         if not opts.line_search or merit_t <= ref + 1e-4 * slope + 1e-14 * abs(merit0):
             u[:] = trial
@@ -287,7 +337,7 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
             shift = max(shift * 10, 1e-6)
             continue
         u += alpha * du
-        energy, g, K = problem.evaluate(u, energy=need_energy)
+        energy, g, K = evaluate(u, energy=need_energy)
     return StepReport(False, opts.max_iterations, res,
                       f"no convergence in {opts.max_iterations} Newton iterations "
                       f"(residual {res:.3g} of the force scale)")

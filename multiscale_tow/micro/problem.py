@@ -181,7 +181,15 @@ class PlateProblem:
         if (self._pairs is None or
                 np.max(np.abs(x - self._search_at)) > 0.5 * self.skin):
             cand = self.model.candidates(x, self.model.d + self.margin)
-            self._pairs = Pairs.concat([self.model.bonded, cand])
+            keys = np.sort(cand.keys(self.model.n))
+            old = getattr(self, "_cand_keys", None)
+            # a list that holds every pair the new search found is still a valid
+            # Verlet list (the extra pairs are evaluated exactly): keeping it keeps the
+            # tangent's pattern and the factoriser's symbolic analysis
+            if (self._pairs is None or old is None or len(keys) > len(old)
+                    or not np.isin(keys, old, assume_unique=True).all()):
+                self._pairs = Pairs.concat([self.model.bonded, cand])
+                self._cand_keys = keys
             self._search_at = x.copy()
         return self._pairs
 
@@ -195,13 +203,19 @@ class PlateProblem:
                 e += float(np.sum(0.5 * out[1] ** 2 / self.plate_friction.k_t))
         return e
 
-    def evaluate(self, u, energy=True):
+    def evaluate(self, u, energy=True, upper=False):
         """Energy, gradient (2N,) and the tangent (2N × 2N, CSC).
 
         Rows and columns of prescribed dofs are replaced by ``k`` on the diagonal, so
         the matrix keeps one sparsity pattern while the active set changes and its
-        inertia is that of the tangent on the free dofs.
+        inertia is that of the tangent on the free dofs. With ``upper`` (Newton's
+        method) a symmetric tangent comes as an :class:`UpperTangent`: its upper
+        triangle, assembled directly from each element's three stiffness components,
+        in its own order (``ordering``), which the LDLᵀ factoriser takes as it is;
+        the same matrix to round-off (tested), 4-5 times faster at 12K filaments.
         """
+        if upper and self.symmetric:
+            return self._evaluate_symmetric(u, energy)
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
         e, blocks = self.model.element_terms(x, pairs, self.rods, energy=energy,
@@ -239,6 +253,27 @@ class PlateProblem:
         S = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(n, n))
         return e, g, (K + S).tocsc()
+
+    def _evaluate_symmetric(self, u, energy):
+        """The frictionless evaluation: gradient and upper triangle of the tangent
+        straight from the three components of each element's 2 × 2 stiffness."""
+        x = u.reshape(-1, 2)
+        pairs = self.pairs(x)
+        e, sets = self.model.sym_terms(x, pairs, self.rods, energy=energy,
+                                       bonded_first=True)
+        key = getattr(self, "_sym_key", (None, None))
+        if key[0] is not pairs or key[1] is not self.rods:
+            self._sym_pattern = _UpperPattern(self.model, [el for el, _, _ in sets])
+            self._sym_key = (pairs, self.rods)
+        pattern = self._sym_pattern
+        self.ordering = pattern.perm
+        # the gradient exactly as ``Model.gradient`` sums it (same order)
+        grads = [np.tile(f, (1, 2)) * pattern.sv[k] for k, (_, f, _) in enumerate(sets)]
+        vals = np.concatenate([gr.ravel() for gr in grads]) if grads else np.zeros(0)
+        g = np.bincount(pattern.grad_dofs, weights=vals, minlength=2 * self.model.n)
+        T = pattern.tangent([k3 for _, _, k3 in sets], self.free, self.stiffness_scale)
+        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy())
+        return e, g, T
 
     def gradient(self, u, plate=True):
         x = u.reshape(-1, 2)
@@ -339,3 +374,171 @@ class _Pattern:
             return K, sp.csc_matrix((full, self.row.copy(), self.indptr.copy()),
                                     shape=(self.n_dof, self.n_dof))
         return K
+
+
+class UpperTangent:
+    """The upper triangle of a symmetric tangent in its pattern's order (CSC arrays).
+
+    ``data`` holds every slot of the pattern, zeros included (the factoriser keeps
+    the symbolic analysis of a structure that contains the nonzeros); ``full()`` is
+    the whole matrix as ``PlateProblem.evaluate`` returns it.
+    """
+
+    def __init__(self, pattern, data):
+        self.pattern = pattern
+        self.data = data
+        self.shape = (pattern.n_dof, pattern.n_dof)
+        self.near = None        # a callable: slots to keep in the structure (or None)
+
+    def upper(self):
+        p = self.pattern
+        return sp.csc_matrix((self.data, p.row, p.indptr), shape=self.shape)
+
+    def full(self):
+        U = self.upper()
+        d = self.data[self.pattern.diag_slot]
+        return (U + U.T - sp.diags(d, format="csc")).tocsc()
+
+    def toarray(self):
+        return self.full().toarray()
+
+
+class _UpperPattern:
+    """Upper triangle of the tangent's sparsity pattern, built from node pairs.
+
+    Every element couples the two dofs of each of its two filaments, so the dof
+    pattern is the node pattern with 2 × 2 blocks: it is built from the unique node
+    pairs (E keys sorted, not 16 E), ordered by reverse Cuthill-McKee on the node
+    graph (node p's dofs at 2p, 2p + 1), and the slot of each of an element's upper
+    entries is computed, not searched. The matrix is in the order ``perm``: entry
+    (i, j) couples dofs ``perm[i]`` and ``perm[j]``.
+    """
+
+    def __init__(self, model, sets):
+        n = model.n
+        self.n_dof = nd = 2 * n
+        ii = np.concatenate([el.i for el in sets]).astype(np.int64)
+        jj = np.concatenate([el.j for el in sets]).astype(np.int64)
+        off = ii != jj
+        a, b = np.minimum(ii, jj)[off], np.maximum(ii, jj)[off]
+        und = np.unique(a * n + b)
+        ua, ub = und // n, und % n
+        graph = sp.csr_matrix((np.ones(2 * len(und)), (np.concatenate([ua, ub]),
+                                                        np.concatenate([ub, ua]))),
+                              shape=(n, n))
+        node_perm = reverse_cuthill_mckee(graph, symmetric_mode=True).astype(np.int64)
+        wn = np.empty(n, dtype=np.int64)
+        wn[node_perm] = np.arange(n)
+        self.perm = np.stack([2 * node_perm, 2 * node_perm + 1], axis=1).ravel()
+        where = np.empty(nd, dtype=np.int64)
+        where[self.perm] = np.arange(nd)
+        self.where = where
+        # upper blocks: node column Q = max position, row P = min position
+        P, Q = np.minimum(wn[ua], wn[ub]), np.maximum(wn[ua], wn[ub])
+        order = np.lexsort((P, Q))
+        P, Q = P[order], Q[order]
+        deg = np.bincount(Q, minlength=n)            # upper neighbours of each node column
+        first = np.concatenate([[0], np.cumsum(deg)[:-1]])
+        rank = np.arange(len(P)) - first[Q]
+        # column 2Q: 2 deg rows of neighbours + (2Q); column 2Q + 1: 2 deg + (2Q, 2Q + 1)
+        counts = np.empty(nd, dtype=np.int64)
+        counts[0::2] = 2 * deg + 1
+        counts[1::2] = 2 * deg + 2
+        self.indptr = np.concatenate([[0], np.cumsum(counts)])
+        nnz = int(self.indptr[-1])
+        row = np.empty(nnz, dtype=np.int64)
+        start = self.indptr[:-1]
+        # neighbour rows
+        for beta in (0, 1):
+            base = start[2 * Q + beta] + 2 * rank
+            row[base] = 2 * P
+            row[base + 1] = 2 * P + 1
+        nodes = np.arange(n)
+        row[start[0::2] + 2 * deg] = 2 * nodes
+        row[start[1::2] + 2 * deg] = 2 * nodes
+        row[start[1::2] + 2 * deg + 1] = 2 * nodes + 1
+        self.row = row
+        self.col = np.repeat(np.arange(nd), counts)
+        self.diag_slot = np.empty(nd, dtype=np.int64)
+        self.diag_slot[0::2] = start[0::2] + 2 * deg
+        self.diag_slot[1::2] = start[1::2] + 2 * deg + 1
+        # rank of each unique node pair, for the element lookup
+        pair_rank = np.empty(len(und), dtype=np.int64)
+        pair_rank[order] = rank
+        # every element's 16 entries (a, b): value s_a s_b k[a % 2, b % 2]; keep those
+        # in the upper triangle (p <= q) in element-major order, with their slot
+        comp = np.array([[0, 1], [1, 2]])                 # kxx, kxy, kyy
+        la, lb = np.divmod(np.arange(16), 4)
+        srcs, signs, slots, grad_dofs, svs = [], [], [], [], []
+        offset = 0
+        for el in sets:
+            m = len(el.i)
+            i, j = el.i.astype(np.int64), el.j.astype(np.int64)
+            dofs = np.stack([2 * i, 2 * i + 1, 2 * j, 2 * j + 1], axis=1)
+            sv = np.concatenate([-np.ones((m, 2)), el.sj], axis=1)
+            grad_dofs.append(dofs.ravel())
+            svs.append(sv)
+            p = where[dofs[:, la]]                         # (m, 16)
+            q = where[dofs[:, lb]]
+            keep = p <= q
+            e_idx = np.broadcast_to(np.arange(m)[:, None], (m, 16))[keep]
+            pk, qk = p[keep], q[keep]
+            a_loc, b_loc = np.broadcast_to(la, (m, 16))[keep], np.broadcast_to(lb, (m, 16))[keep]
+            Pn, Qn = pk // 2, qk // 2
+            same = Pn == Qn
+            # the node pair's rank in its column (elements between distinct nodes)
+            lo_n = np.minimum(i, j)[e_idx]
+            hi_n = np.maximum(i, j)[e_idx]
+            r_e = np.zeros(len(pk), dtype=np.int64)
+            diff = ~same
+            if diff.any():
+                r_e[diff] = pair_rank[np.searchsorted(und, lo_n[diff] * n + hi_n[diff])]
+            slot = np.where(same, start[qk] + 2 * deg[Qn] + (pk % 2),
+                            start[qk] + 2 * r_e + (pk % 2))
+            if not slots:
+                self.first_elem = e_idx                    # element of each entry, set 0
+            srcs.append(offset + 3 * e_idx + comp[a_loc % 2, b_loc % 2])
+            signs.append((sv[e_idx, a_loc] * sv[e_idx, b_loc]))
+            slots.append(slot)
+            offset += 3 * m
+        self.src = np.concatenate(srcs)
+        self.sign = np.concatenate(signs)
+        self.slot = np.concatenate(slots)
+        self.grad_dofs = np.concatenate(grad_dofs)
+        self.sv = svs
+        self.nnz = nnz
+        self.sizes = [len(el.i) for el in sets]
+        self._free = None
+
+    #: pairs closer than d (1 + NEAR_GAP) count as near contact: their slots are kept in
+    #: the factoriser's structure, so that a contact closing there needs no new symbolic
+    #: analysis
+    NEAR_GAP = 0.1
+
+    def near_slots(self, model, pairs, x):
+        """Slots of the pairs (set 0) within d (1 + NEAR_GAP) at ``x`` (a bool mask)."""
+        mask = np.zeros(self.nnz, bool)
+        if not self.sizes or not pairs.size:
+            return mask
+        r = pairs.sj * x[pairs.j] - x[pairs.i]
+        near = np.einsum("ij,ij->i", r, r) < (model.d * (1 + self.NEAR_GAP)) ** 2
+        n0 = len(self.first_elem)
+        mask[self.slot[:n0][near[self.first_elem]]] = True
+        return mask
+
+    def tangent(self, k3s, free, scale):
+        """The constrained tangent's upper triangle from each set's (kxx, kxy, kyy)."""
+        if k3s:
+            k3 = np.concatenate([np.stack(k, axis=1).ravel() for k in k3s])
+            data = np.bincount(self.slot, weights=self.sign * k3[self.src],
+                               minlength=self.nnz)
+        else:
+            data = np.zeros(self.nnz)
+        if self._free is None or not np.array_equal(self._free, free):
+            self._free = free.copy()
+            fp = free[self.perm]
+            self._drop = np.flatnonzero(~(fp[self.row] & fp[self.col]))
+            self._fixed_diag = self.diag_slot[~fp]
+        data[self._drop] = 0.0
+        data[self._fixed_diag] = scale
+        return UpperTangent(self, data)

@@ -1,0 +1,147 @@
+"""The fast paths of the micro solver against the plain ones they replace.
+
+Newton's method gets the tangent's upper triangle assembled straight from each
+element's three stiffness components (``PlateProblem.evaluate(u, upper=True)``) and
+factorises it with a kept symbolic analysis; everything else (tests, SuperLU, the
+friction paths) gets the whole matrix from the element Hessians as before. Both must
+be the same matrix, and every factoriser must give the same inertia and solve.
+"""
+import sys
+
+import numpy as np
+import pytest
+
+from multiscale_tow import Scene, solve
+from multiscale_tow.micro.forces import KINK_BAND, linear_contact
+from multiscale_tow.micro.model import build_model
+from multiscale_tow.micro.newton import Factoriser, inertia
+from multiscale_tow.micro.problem import PlateProblem
+
+SMALL = {"tow.semi_axes": [0.2e-3, 0.05e-3], "loading.increments": 5}
+SCENES = {
+    "quarter square (images, planes)": {},
+    "full square": {"tow.symmetry": "full"},
+    "full random": {"tow.symmetry": "full", "tow.packing": "random"},
+    "quarter random": {"tow.packing": "random"},
+    "johnson": {"contact.law": "johnson"},
+    "wavy": {"tow.symmetry": "full", "tow.packing": "random", "tow.fiber_diameter": 7e-6,
+             "contact.law": "wavy", "contact.waviness_height": 1.97e-6,
+             "contact.waviness_span": 350 * 1.97e-6, "tow.volume_fraction": 0.5},
+}
+
+
+def _state(changes, strain=0.02, seed=1):
+    scene = Scene.paper().replace({**SMALL, **changes})
+    model = build_model(scene)
+    prob = PlateProblem(model)
+    rng = np.random.default_rng(seed)
+    u = (model.X + rng.normal(scale=0.01 * model.d, size=model.X.shape)).ravel()
+    prob.set_strain(strain)
+    prob.update_constraints(u, np.zeros_like(u), release=False)
+    prob.apply_prescribed(u)
+    return model, prob, u
+
+
+def _in_dof_order(K, perm):
+    A = K.toarray()
+    out = np.empty_like(A)
+    out[np.ix_(perm, perm)] = A
+    return out
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_upper_tangent_is_the_plain_tangent(name):
+    model, prob, u = _state(SCENES[name])
+    assert prob.on_top.any()                 # prescribed dofs are part of the check
+    e0, g0, K0 = prob.evaluate(u)
+    perm0 = prob.ordering.copy()
+    e1, g1, T = prob.evaluate(u, upper=True)
+    perm1 = prob.ordering.copy()
+    np.testing.assert_array_equal(g1, g0)    # the same sums in the same order
+    assert e1 == pytest.approx(e0, rel=1e-12, abs=1e-30)
+    A0, A1 = _in_dof_order(K0, perm0), _in_dof_order(T.full(), perm1)
+    scale = np.abs(A0).max()
+    np.testing.assert_allclose(A1, A0, rtol=0, atol=1e-13 * scale)
+    # the upper triangle is the whole matrix's (in its own order)
+    U = T.upper().toarray()
+    np.testing.assert_array_equal(np.tril(U, -1), 0.0)
+    np.testing.assert_allclose(np.triu(T.full().toarray()), U, rtol=0, atol=1e-13 * scale)
+
+
+@pytest.mark.parametrize("name", ["quarter square (images, planes)", "full random"])
+def test_factorisers_agree_on_the_upper_tangent(name):
+    pytest.importorskip("qdldl")
+    model, prob, u = _state({**SCENES[name], "contact.tangential_stiffness_ratio": 0.0})
+    _, g, T = prob.evaluate(u, upper=True)
+    shift = 1e-6 * prob.stiffness_scale
+    fast, n_fast = Factoriser("qdldl")(T, shift)
+    plain, n_plain = Factoriser("superlu")(T, shift)
+    ref, n_ref = inertia(Factoriser._shifted(T.full(), shift))
+    assert n_fast == n_plain == n_ref >= 0
+    M = Factoriser._shifted(T.full(), shift)
+    for sol in (fast, plain):
+        x = sol.solve(g)
+        assert np.abs(M @ x - g).max() <= 1e-8 * np.abs(g).max()
+
+
+def test_kept_symbolic_analysis_gives_the_fresh_factorisation():
+    """A factoriser that keeps its analysis across matrices of one pattern (contacts
+    closing and opening, filaments joining a plate) solves as a fresh one does."""
+    pytest.importorskip("qdldl")
+    model, prob, u = _state(SCENES["full random"], strain=0.0)
+    kept = Factoriser("qdldl")
+    rng = np.random.default_rng(5)
+    shift = 1e-6 * prob.stiffness_scale
+    for strain in (0.0, 0.02, 0.04):
+        v = u + rng.normal(scale=0.02 * model.d, size=u.shape)
+        prob.set_strain(strain)
+        prob.update_constraints(v, np.zeros_like(v), release=False)
+        prob.apply_prescribed(v)
+        _, g, T = prob.evaluate(v, upper=True)
+        a, na = kept(T, shift)
+        b, nb = Factoriser("qdldl")(T, shift)
+        assert na == nb
+        np.testing.assert_allclose(a.solve(g), b.solve(g), rtol=1e-7,
+                                   atol=1e-9 * np.abs(b.solve(g)).max())
+    assert kept.analyses >= 1
+
+
+def test_fast_contact_law_is_the_full_one():
+    rng = np.random.default_rng(0)
+    d, k, k_sep = 10e-6, 1e11, 1e10
+    w = KINK_BAND * d
+    s = d + np.concatenate([rng.uniform(-0.1 * d, 0.1 * d, 500), rng.uniform(-3 * w, 3 * w, 500),
+                            [0.0, w, -w, -2 * w]])
+    bonded = rng.random(s.size) < 0.5
+    _, f0, k0 = linear_contact(s, d, k, k_sep, bonded, energy=True)
+    _, f1, k1 = linear_contact(s, d, k, k_sep, bonded, energy=False)
+    np.testing.assert_array_equal(f1, f0)
+    np.testing.assert_array_equal(k1, k0)
+
+
+def test_pure_scipy_fallback_solves_the_same(monkeypatch):
+    """Without qdldl (``auto`` then means SuperLU) a solve gives the same forces."""
+    scene = Scene.paper().replace({**SMALL, "tow.symmetry": "full", "tow.packing": "random"})
+    fast = solve(scene)
+    monkeypatch.setitem(sys.modules, "qdldl", None)      # import qdldl now fails
+    plain = solve(scene)
+    assert plain.attrs["linear_solver"] == "superlu"
+    assert fast.attrs["status"] == plain.attrs["status"] == "completed"
+    np.testing.assert_allclose(plain.force.values, fast.force.values, rtol=1e-6)
+    np.testing.assert_array_equal(plain.negative_eigenvalues.values,
+                                  fast.negative_eigenvalues.values)
+
+
+def test_a_verlet_list_that_still_holds_is_kept():
+    model, prob, u = _state(SCENES["full random"], strain=0.0)
+    x = u.reshape(-1, 2)
+    first = prob.pairs(x)
+    # a move past the half skin triggers a new search; a search that finds no new pair
+    # keeps the list (and with it the tangent's pattern)
+    y = x.copy()
+    y[0, 0] += 0.6 * prob.skin
+    again = prob.pairs(y)
+    cand = model.candidates(y, model.d + prob.margin)
+    new = set(cand.keys(model.n)) - set(first.keys(model.n))
+    assert (again is first) == (not new)
+    assert set(cand.keys(model.n)) <= set(again.keys(model.n))
