@@ -38,6 +38,8 @@ from _machine import busy_s  # noqa: E402
 
 CASES = {
     "paper quarter": {},
+    "H1": {"tow.packing": "hexagonal", "tow.symmetry": "full",
+           "tow.semi_axes": [0.3e-3, 0.06e-3], "contact.tangential_stiffness_ratio": 0.0},
     "12K random": {"tow.symmetry": "full", "tow.packing": "random",
                    "tow.semi_axes": [2.0e-3, 0.25e-3]},
     "24K random": {"tow.symmetry": "full", "tow.packing": "random",
@@ -53,6 +55,7 @@ import numpy as np
 import multiscale_tow as mt
 from multiscale_tow.micro import newton as nw, problem as pb, model as md, solve as sv
 from multiscale_tow.micro import result as rs
+import xarray  # imported before the clock starts: "solve" is the solver's work
 
 tot = {}
 cnt = {}
@@ -158,6 +161,10 @@ ORDER = ["factorisation", "triangular solves", "assembly", "contact search",
 
 def run_case(changes, pythonpath=None):
     env = dict(os.environ)
+    # a bytecode cache, as an installed package has (this sandbox sets
+    # PYTHONDONTWRITEBYTECODE; without a cache every process compiles scipy anew)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.setdefault("PYTHONPYCACHEPREFIX", "/tmp/multiscale_tow_pycache")
     if pythonpath:
         env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
     b0, t0 = busy_s(), time.perf_counter()

@@ -76,18 +76,26 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
             f[inside] = ko_b * hi_b - (prim_b(hi_b) - prim_b(gm))
             stiff[inside] = k + sl_b * (gm - lo_b)
         return None, f, stiff
-    gm = np.clip(gap, lo, hi)
-    f_band = k_out * hi - (prim(hi) - prim(gm))
-    f = np.where(above, k_out * gap, np.where(below, f_lo + k * (gap - lo), f_band))
-    stiff = np.where(above, k_out, np.where(below, k, k + slope * (gm - lo)))
+    inside = np.flatnonzero(~(below | above))
+    if inside.size:
+        gm = np.clip(gap, lo, hi)
+        f_band = k_out * hi - (prim(hi) - prim(gm))
+        f = np.where(above, k_out * gap, np.where(below, f_lo + k * (gap - lo), f_band))
+        stiff = np.where(above, k_out, np.where(below, k, k + slope * (gm - lo)))
+    else:
+        # no pair in the band (the usual case): the same values, fewer passes
+        f = np.where(above, k_out * gap, f_lo + k * (gap - lo))
+        stiff = np.where(above, k_out, k)
 
     def prim2(g):     # ∫∫ tangent
         return k * g * g / 2 + slope * (g - lo) ** 3 / 6
     c = k_out * hi - prim(hi)
-    e_band = k_out * hi * hi / 2 - (c * (hi - gm) + prim2(hi) - prim2(gm))
     e_lo = k_out * hi * hi / 2 - (c * (hi - lo) + prim2(hi) - prim2(lo))
     e = np.where(above, k_out * gap * gap / 2,
-                 np.where(below, e_lo + f_lo * (gap - lo) + k * (gap - lo) ** 2 / 2, e_band))
+                 e_lo + f_lo * (gap - lo) + k * (gap - lo) ** 2 / 2)
+    if inside.size:
+        e_band = k_out * hi * hi / 2 - (c * (hi - gm) + prim2(hi) - prim2(gm))
+        e[inside] = e_band[inside]
     return e, f, stiff
 
 

@@ -123,6 +123,19 @@ class Model:
 
     # -- evaluation -----------------------------------------------------------------
     def pair_terms(self, pairs, x, energy=True):
+        """(r, s, φ, φ', φ'') of the pairs at ``x`` (φ None without ``energy``).
+
+        The last result is kept (for the same list and equal positions): the outputs
+        of an increment ask for the same state's terms several times."""
+        hit = getattr(self, "_pair_cache", None)
+        if (hit is not None and hit[0] is pairs and (hit[1] or not energy)
+                and np.array_equal(hit[2], x)):
+            return hit[3]
+        out = self._pair_terms(pairs, x, energy)
+        self._pair_cache = (pairs, energy, x.copy(), out)
+        return out
+
+    def _pair_terms(self, pairs, x, energy):
         r = pairs.sj * x[pairs.j] - x[pairs.i]
         s = np.sqrt(np.einsum("ij,ij->i", r, r))
         if self.wavy is not None:
@@ -297,16 +310,27 @@ class Model:
         window value (a per-particle Love-Weber sum).
         """
         out = np.zeros(3)
-        for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
-            if elems.size:
-                r, s, _, dphi, _ = terms(elems, x)[:5]
-                f = (self._weights(elems, window) * dphi / np.maximum(s, 1e-12 * self.d)
-                     )[:, None] * r
-                out += _dyad(f, r)
-        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+        # the per-pair terms of the last state asked for are kept: the outputs of an
+        # increment take the tow's and the core's virial of the same state
+        cache = getattr(self, "_virial_cache", None)
+        if (cache is None or cache[0] is not pairs or cache[1] is not rods
+                or not np.array_equal(cache[2], x)):
+            terms = []
+            for elems, fn in ((pairs, self.pair_terms), (rods, self.rod_terms)):
+                if elems.size:
+                    r, s, _, dphi, _ = fn(elems, x, energy=False)[:5]
+                    terms.append((elems, r, dphi, np.maximum(s, 1e-12 * self.d)))
+            stick = None
+            if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+                bp = self.bonded
+                n, slip = self.stick_terms(bp, x)
+                stick = (n, slip, bp.sj * x[bp.j] - x[bp.i])
+            cache = self._virial_cache = (pairs, rods, x.copy(), terms, stick)
+        for elems, r, dphi, safe in cache[3]:
+            out += _dyad((self._weights(elems, window) * dphi / safe)[:, None] * r, r)
+        if cache[4] is not None:
             bp = self.bonded
-            n, slip = self.stick_terms(bp, x)
-            r = bp.sj * x[bp.j] - x[bp.i]
+            n, slip, r = cache[4]
             out += _dyad((self._weights(bp, window) * self.k_t * slip)[:, None] * n, r)
         return out
 

@@ -199,7 +199,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     rec["thickness"], rec["width"] = thickness, width
     area = packing.envelope_area(width, thickness, model.scene.tow.shape)
     rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
-    r, s, *_ = model.pair_terms(pairs, x)
+    r, s, *_ = model.pair_terms(pairs, x, energy=False)
     touching = s < d * (1 - 1e-9)        # not round-off touching of the lattice
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
     vir = model.virial(x, pairs, prob.rods)
