@@ -31,6 +31,14 @@ PLANE_TOL = 1e-9  #: fraction of d within which a centre lies on a symmetry plan
 #: ~15 % compaction (measured with 0.1: 3 of 3 seeds failed at 12-15 %; 0.3: all
 #: completed to 30 %)
 WAVY_MIN_GAP = 0.3
+#: the gaps at rest (in waviness heights) tried in turn when the target Vf leaves no room
+#: for WAVY_MIN_GAP (at Vf0 0.70 the packer reaches 0.05: 500 filaments, full and quarter)
+WAVY_GAP_LADDER = (0.3, 0.2, 0.1, 0.05, 0.02)
+#: below this gap at rest (in waviness heights) a packing is dense: the ladder is tried
+#: first (the same threshold as the solver's dense-packing diagnosis, micro.solve.DENSE_GAP)
+WAVY_DENSE_GAP = 0.1
+#: new random starts of the packer before a target is refused (its relaxation can jam)
+PACKER_RESTARTS = 4
 
 
 def _inside(x, y, a, b, d, shape="ellipse"):
@@ -72,7 +80,7 @@ def hexagonal(a, b, d, quarter=True, shape="ellipse"):
 
 
 def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_gap=0.0,
-           shape="ellipse"):
+           shape="ellipse", restarts=0):
     """Non-overlapping random centres at a target fibre volume fraction of the ellipse.
 
     No two centres are closer than ``d + min_gap`` [m] (the wavy contact law asks for a
@@ -81,12 +89,26 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_
     Uniform random points are pushed apart (soft-disc relaxation with a growing
     diameter) until no two discs overlap. In the quarter model centres stay at least
     d/2 from the planes, so that no filament overlaps its mirror image; the result is
-    reproducible from ``seed``.
+    reproducible from ``seed``. The relaxation can jam (at Vf 0.70 in a quarter of 125
+    filaments, 3 of 8 seeds did); ``restarts`` more tries then start from new points
+    of the same random stream (the first try is the same with or without them).
     """
     rng = np.random.default_rng(seed)
     n_full = int(round(volume_fraction * envelope_area(2 * a, 2 * b, shape) / (math.pi * d * d / 4)))
     n = max(1, n_full // 4) if quarter else max(1, n_full)
     ax, by = a - d / 2, b - d / 2
+    for _ in range(restarts + 1):
+        x = _relaxed(rng, n, ax, by, d, quarter, max_sweeps, min_gap, shape)
+        if x is not None:
+            return x
+    raise SceneError(f"tow.volume_fraction = {volume_fraction}: the random packer found no "
+                     f"overlap-free arrangement of {n} filaments in {max_sweeps} sweeps"
+                     + (f" from {restarts + 1} random starts" if restarts else "")
+                     + "; lower the volume fraction")
+
+
+def _relaxed(rng, n, ax, by, d, quarter, max_sweeps, min_gap, shape):
+    """One try of :func:`random`: centres at least d + min_gap apart, or None."""
     pts = []
     while len(pts) < n:  # rejection sampling in the (quarter) ellipse
         p = rng.uniform(-1, 1, size=(2 * n, 2))
@@ -115,9 +137,7 @@ def random(a, b, d, volume_fraction, seed=0, quarter=True, max_sweeps=4000, min_
         elif grow == 1.0:
             return x
         x = _project_into(x, ax, by, d, quarter, shape)
-    raise SceneError(f"tow.volume_fraction = {volume_fraction}: the random packer found no "
-                     f"overlap-free arrangement of {n} filaments in {max_sweeps} sweeps; "
-                     "lower the volume fraction")
+    return None
 
 
 def _project_into(x, ax, by, d, quarter, shape="ellipse"):
@@ -188,17 +208,33 @@ def filaments(scene: Scene) -> np.ndarray:
     if scene.contact.law == "wavy":
         # ... but no more than lets the packer reach the target (discs of d + gap at an
         # area fraction of at most 0.72)
+        h = scene.contact.waviness_height
         inner = scene.tow.volume_fraction * a * b / ((a - d / 2) * (b - d / 2))
         room = d * (math.sqrt(0.72 / inner) - 1)
-        gap = max(0.0, min(WAVY_MIN_GAP * scene.contact.waviness_height, room))
-    while True:
+        gap = max(0.0, min(WAVY_MIN_GAP * h, room))
+    gaps = []
+    while True:    # that gap, halved while the packer fails, then none
+        gaps.append(gap)
+        if gap < 1e-3 * d:
+            break
+        gap = gap / 2 if gap > 0.01 * d else 0.0
+    if scene.contact.law == "wavy" and gaps[0] < WAVY_DENSE_GAP * h:
+        # a dense target, by that estimate in near line contact at rest: first the
+        # largest gap of the ladder that the packer reaches (the estimate is pessimistic:
+        # at Vf0 0.70 it reaches 0.05 a0 where the estimate leaves none). A pair resting
+        # in line contact has the line-contact stiffness k, 4-5 orders above its
+        # neighbours', and moves less than the law's rounding band under load; with no
+        # gap, Newton and descent cycled between the sides of ~800 kinks (Vf0 0.70)
+        gaps = [f * h for f in WAVY_GAP_LADDER if gaps[0] < f * h <= WAVY_MIN_GAP * h] + gaps
+    for gap in gaps:
         try:
+            # the last try (no gap left to give up) restarts a jammed relaxation
             return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter,
-                          min_gap=gap, shape=shape)
+                          min_gap=gap, shape=shape,
+                          restarts=PACKER_RESTARTS if gap == gaps[-1] else 0)
         except SceneError:
-            if gap < 1e-3 * d:     # no gap left to give up: the target is unreachable
+            if gap == gaps[-1]:   # no gap left to give up: the target is unreachable
                 raise
-            gap = gap / 2 if gap > 0.01 * d else 0.0   # a dense target: a smaller gap
 
 
 def mirror(x, d):

@@ -7,6 +7,7 @@ law (d = 7 µm, AS4 waviness: β = 350, a₀ = 0.277 d) and a thin sizing belt
 (0.5 µm, 3 GPa). Cases run in a process pool; one line per case and a summary.
 
     python studies/stress_matrix.py [--cases 120] [--workers 2] [--out studies/out/stress_matrix.json]
+    python studies/stress_matrix.py --rerun PREVIOUS.json --out OTHER.json   # its non-completed cases
 """
 from __future__ import annotations
 
@@ -80,8 +81,15 @@ def main(argv=None):
     ap.add_argument("--cases", type=int, default=120, help="number of cases (default 120)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--out", default="studies/out/stress_matrix.json", help="JSON results")
+    ap.add_argument("--rerun", default=None, metavar="JSON",
+                    help="run only the cases of an earlier output that did not complete")
     args = ap.parse_args(argv)
     todo = cases(args.cases)
+    if args.rerun:
+        keys = ("filaments", "volume_fraction", "symmetry", "final_strain", "seed")
+        old = json.loads(Path(args.rerun).read_text())
+        bad = {tuple(r[k] for k in keys) for r in old if r["status"] != "completed"}
+        todo = [c for c in todo if tuple(c[k] for k in keys) in bad]
     results = []
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:

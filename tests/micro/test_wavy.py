@@ -166,15 +166,21 @@ def test_a_die_holds_the_width_and_its_walls_only_push():
     assert prob.die and np.isfinite(prob.left) and prob.on_left.any() and prob.on_right.any()
 
 
-def test_the_meso_check_refuses_a_die_cube():
+def test_the_meso_check_refuses_an_elliptical_tow_in_a_die():
     import xarray as xr
     from multiscale_tow.law.fit import Law, Regressors
     from multiscale_tow.meso.check import CheckError, check
     law = Law(model="power", target="core", regressors=Regressors((), (), (), ()),
               coefficients=np.log([[2e6, 1.5]]).T, covariance=np.zeros((2, 2)),
               validity={"strain": {"min": 0.0, "max": 0.05}})
+    # the meso model holds the whole side at the wall: a tow that first spreads into
+    # the die's empty corners has no continuum model here
     cube = xr.Dataset(attrs={"base_scene": wavy_scene(**{"loading.lateral": "die"}).to_toml()})
-    with pytest.raises(CheckError, match="die"):
+    with pytest.raises(CheckError, match="tow.shape = 'rectangle'"):
+        check(law, cube)
+    # and a rectangle with free sides is not the ellipse the free model meshes
+    cube = xr.Dataset(attrs={"base_scene": wavy_scene(**{"tow.shape": "rectangle"}).to_toml()})
+    with pytest.raises(CheckError, match="rectangle"):
         check(law, cube)
 
 
@@ -205,12 +211,17 @@ def test_a_loose_packing_stops_with_a_physical_reason():
 
 
 def test_a_dense_wavy_packing_is_diagnosed_before_it_is_solved():
-    """Vf0 0.70: the packer has no room for the gap at rest, most neighbour pairs start
-    in near line contact; the diagnosis says so and what to do instead."""
+    """Vf0 0.70 packed with no gap at rest (as the packer did before it tried a ladder of
+    gaps, or a packing from a file): most neighbour pairs start in near line contact; the
+    diagnosis says so and what to do instead."""
+    from multiscale_tow import packing
     from multiscale_tow.micro.model import build_model
     from multiscale_tow.micro.problem import PlateProblem
     from multiscale_tow.micro.solve import loose_packing
-    model = build_model(wavy_scene(**{"tow.volume_fraction": 0.70}))
+    scene = wavy_scene(**{"tow.volume_fraction": 0.70})
+    a, b = scene.tow.semi_axes
+    X = packing.random(a, b, D, 0.70, scene.tow.seed, quarter=False, min_gap=0.0)
+    model = build_model(scene, X)
     prob = PlateProblem(model)
     u = model.X.ravel().copy()
     prob.apply_prescribed(u)
