@@ -267,17 +267,28 @@ class PlateProblem:
             self._sym_key = (pairs, self.rods)
         pattern = self._sym_pattern
         self.ordering = pattern.perm
-        # the gradient exactly as ``Model.gradient`` sums it (same order)
-        grads = [np.tile(f, (1, 2)) * pattern.sv[k] for k, (_, f, _) in enumerate(sets)]
-        vals = np.concatenate([gr.ravel() for gr in grads]) if grads else np.zeros(0)
-        g = np.bincount(pattern.grad_dofs, weights=vals, minlength=2 * self.model.n)
+        g = self._sym_gradient(sets)
         T = pattern.tangent([k3 for _, _, k3 in sets], self.free, self.stiffness_scale)
         T.near = lambda: pattern.near_slots(self.model, pairs, x.copy())
         return e, g, T
 
+    def _sym_gradient(self, sets):
+        """The gradient exactly as ``Model.gradient`` sums it (same terms, same order)."""
+        pattern = self._sym_pattern
+        grads = [np.tile(f, (1, 2)) * pattern.sv[k] for k, (_, f, _) in enumerate(sets)]
+        vals = np.concatenate([gr.ravel() for gr in grads]) if grads else np.zeros(0)
+        return np.bincount(pattern.grad_dofs, weights=vals, minlength=2 * self.model.n)
+
     def gradient(self, u, plate=True):
         x = u.reshape(-1, 2)
-        blocks = self.model.element_terms(x, self.pairs(x), self.rods, tangent=False,
+        pairs = self.pairs(x)
+        key = getattr(self, "_sym_key", (None, None))
+        if self.symmetric and key[0] is pairs and key[1] is self.rods:
+            # the line search's merit: the same sums as below, without the blocks
+            _, sets = self.model.sym_terms(x, pairs, self.rods, tangent=False,
+                                           energy=False, bonded_first=True)
+            return self._sym_gradient(sets)
+        blocks = self.model.element_terms(x, pairs, self.rods, tangent=False,
                                           energy=False, friction=self.friction)[1]
         g = self.model.gradient(blocks)
         if plate and self.plate_friction is not None:

@@ -145,3 +145,13 @@ def test_a_verlet_list_that_still_holds_is_kept():
     new = set(cand.keys(model.n)) - set(first.keys(model.n))
     assert (again is first) == (not new)
     assert set(cand.keys(model.n)) <= set(again.keys(model.n))
+
+
+@pytest.mark.parametrize("name", ["quarter square (images, planes)", "full random"])
+def test_fast_gradient_is_the_plain_one(name):
+    model, prob, u = _state(SCENES[name])
+    prob.evaluate(u, upper=True)                 # the fast pattern exists now
+    fast = prob.gradient(u)
+    x = u.reshape(-1, 2)
+    blocks = model.element_terms(x, prob.pairs(x), prob.rods, tangent=False, energy=False)[1]
+    np.testing.assert_array_equal(fast, model.gradient(blocks))
