@@ -55,7 +55,8 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
 
     status, message = "completed", "all increments converged"
     fallbacks = []          # increments retried with SuperLU after the LDLᵀ path failed
-    switched = []           # increment from which energy descent replaced Newton's method
+    switched = []           # increments at which the other method took over
+    methods = []            # ... and the method that did, "increment:method"
     rupture_strain = np.nan
     bar = _progress(n_inc, progress)
     u_prev, t_prev = None, None
@@ -63,6 +64,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
     t_done = 0.0
     for n, target in enumerate(strains):
         sub, cut = 0, 0
+        tried = {opts.method}   # the methods that this increment has failed with
         step = target - t_done
         iters = 0
         failed = None
@@ -121,12 +123,21 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 fallbacks.append(n)
                 cut, step = 0, target - t_done
                 continue
-            if (cut > scene.solver.max_cutbacks or n == 0) and _switch_method(prob, opts):
+            if (cut > scene.solver.max_cutbacks or n == 0) and _switch_method(prob, opts,
+                                                                              tried):
                 # Newton's method stalls on loose packings (an indefinite tangent,
-                # contacts that come and go): energy descent from here on, recorded
-                opts = replace(opts, method="minimise",
-                               max_iterations=max(100, 4 * opts.max_iterations))
+                # contacts that come and go): energy descent from here on, recorded.
+                # Descent can stall too (a near-free filament on a belt rod at its kink:
+                # the energy is flat, the residual stays just above the tolerance), where
+                # Newton's method, driving the residual, then solves the increment
+                other = "minimise" if opts.method == "newton" else "newton"
+                iters_other = scene.solver.max_iterations
+                if other == "minimise":
+                    iters_other = max(100, 4 * iters_other)
+                opts = replace(opts, method=other, max_iterations=iters_other)
+                tried.add(other)
                 switched.append(n)
+                methods.append(f"{n}:{other}")
                 cut, step = 0, target - t_done
                 continue
             if cut > scene.solver.max_cutbacks or n == 0:
@@ -172,6 +183,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
     ds.attrs["superlu_fallback_increments"] = ",".join(map(str, fallbacks))
     # the increment from which energy descent replaced Newton's method ("" = never)
     ds.attrs["method_switch_increment"] = ",".join(map(str, switched))
+    ds.attrs["method_switches"] = ",".join(methods)     # e.g. "1:minimise,24:newton"
     ds.attrs["method_used"] = opts.method
     return ds
 
@@ -325,12 +337,13 @@ def loose_packing(model, prob, u):
             "friction (contact.friction) or a die (loading.lateral = 'die')")
 
 
-def _switch_method(prob, opts):
-    """True when Newton's method failed on a disordered packing (random, from a file,
-    or wavy contacts) and energy descent is left to try. Not with friction (it
-    dissipates: no energy to descend), and not on a lattice, where a failure is the
-    paper's mechanism and must stay visible."""
-    return (_disordered(prob.model.scene) and opts.method == "newton"
+def _switch_method(prob, opts, tried=()):
+    """True when one method failed an increment on a disordered packing (random, from a
+    file, or wavy contacts) and the other (Newton's method or energy descent) has not
+    tried it yet. Not with friction (it dissipates: no energy to descend), and not on a
+    lattice, where a failure is the paper's mechanism and must stay visible."""
+    other = "minimise" if opts.method == "newton" else "newton"
+    return (_disordered(prob.model.scene) and other not in tried
             and prob.friction is None and prob.plate_friction is None)
 
 

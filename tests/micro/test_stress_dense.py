@@ -89,3 +89,44 @@ def test_a_jammed_packer_restarts_from_new_points():
     assert len(x) == 125 and np.all(x >= D / 2 * (1 - 1e-9))
     from scipy.spatial import cKDTree
     assert len(cKDTree(packing.mirror(x, D)[0]).query_pairs(D * (1 - 1e-6))) == 0
+
+
+def test_each_method_gets_a_failing_increment_and_the_switches_are_recorded(monkeypatch):
+    """Energy descent that stalls on an increment hands it back to Newton's method (and
+    Newton's method to descent), once per increment; both are recorded."""
+    import multiscale_tow.micro.solve as S
+    from multiscale_tow.micro.newton import StepReport
+    real = S.newton
+    calls = []
+
+    def flaky(problem, u, opts):
+        # Newton's method fails increment 1 (strain 0.01), descent fails increment 3
+        t = problem.height0 - (problem.top - problem.bottom)
+        strain = t / problem.height0
+        calls.append((round(strain, 6), opts.method))
+        if (opts.method == "newton" and 0.005 < strain <= 0.01 + 1e-9) or (
+                opts.method == "minimise" and 0.02 < strain <= 0.03 + 1e-9):
+            return StepReport(False, 1, 1.0, "forced failure")
+        return real(problem, u, opts)
+
+    monkeypatch.setattr(S, "newton", flaky)
+    ds = S.solve(dense_scene(0.5, seed=3, **{"loading.final_strain": 0.04,
+                                             "loading.increments": 4}))
+    assert ds.attrs["status"] == "completed", ds.attrs["message"]
+    assert ds.attrs["method_switch_increment"] == "1,3"
+    assert ds.attrs["method_switches"] == "1:minimise,3:newton"
+    assert ds.attrs["method_used"] == "newton"
+    # and with both methods failing an increment the run fails, saying so
+    def hopeless(problem, u, opts):
+        t = problem.height0 - (problem.top - problem.bottom)
+        if t / problem.height0 > 0.005:
+            return StepReport(False, 1, 1.0, "forced failure")
+        return real(problem, u, opts)
+    monkeypatch.setattr(S, "newton", hopeless)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = S.solve(dense_scene(0.5, seed=3, **{"loading.final_strain": 0.04,
+                                                 "loading.increments": 4}))
+    assert ds.attrs["status"] == "failed" and "forced failure" in ds.attrs["message"]
+    assert ds.attrs["method_switches"] == "1:minimise"
