@@ -133,7 +133,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 other = "minimise" if opts.method == "newton" else "newton"
                 iters_other = scene.solver.max_iterations
                 if other == "minimise":
-                    iters_other = max(100, 4 * iters_other)
+                    iters_other = max(DESCENT_ITERATIONS, 16 * iters_other)
                 opts = replace(opts, method=other, max_iterations=iters_other)
                 tried.add(other)
                 switched.append(n)
@@ -335,6 +335,13 @@ def loose_packing(model, prob, u):
             f"{RIGID_COORDINATION:g}), so the tow rearranges instead of following a static "
             "equilibrium path. Raise tow.volume_fraction (a jammed packing), add a coating, "
             "friction (contact.friction) or a die (loading.lateral = 'die')")
+
+
+#: iterations of energy descent when it takes over: a rearranging packing (a snap-through,
+#: the plate force dropping from 58 to 13 N/m in one increment at Vf0 0.70) needed 146,
+#: and descent converges only linearly near the end; 100 ran out, then both methods
+#: failed the increment
+DESCENT_ITERATIONS = 400
 
 
 def _switch_method(prob, opts, tried=()):

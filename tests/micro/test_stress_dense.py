@@ -103,7 +103,7 @@ def test_each_method_gets_a_failing_increment_and_the_switches_are_recorded(monk
         # Newton's method fails increment 1 (strain 0.01), descent fails increment 3
         t = problem.height0 - (problem.top - problem.bottom)
         strain = t / problem.height0
-        calls.append((round(strain, 6), opts.method))
+        calls.append((round(strain, 6), opts.method, opts.max_iterations))
         if (opts.method == "newton" and 0.005 < strain <= 0.01 + 1e-9) or (
                 opts.method == "minimise" and 0.02 < strain <= 0.03 + 1e-9):
             return StepReport(False, 1, 1.0, "forced failure")
@@ -116,6 +116,9 @@ def test_each_method_gets_a_failing_increment_and_the_switches_are_recorded(monk
     assert ds.attrs["method_switch_increment"] == "1,3"
     assert ds.attrs["method_switches"] == "1:minimise,3:newton"
     assert ds.attrs["method_used"] == "newton"
+    # descent gets the iterations a rearrangement needs (146 measured; 100 ran out)
+    assert {c[2] for c in calls if c[1] == "minimise"} == {S.DESCENT_ITERATIONS}
+    assert S.DESCENT_ITERATIONS >= 400
     # and with both methods failing an increment the run fails, saying so
     def hopeless(problem, u, opts):
         t = problem.height0 - (problem.top - problem.bottom)
