@@ -9,9 +9,20 @@ the points done are recorded in each law's provenance, and for the exports and t
 check in ``.reuse.json`` once they are complete.
 
 Two laws are fitted: ``law.json`` to the plate pressure F/W₀ (the tow's compression
-curve) and ``material.json`` to the core stress (``target = "core"``, a material law).
-The material law goes through the FiPy continuum check on the held-out points
-(``check.nc``, ``check.png``) and is exported alongside (``material.*``).
+curve) and ``material.json``, the material law of the continuum check: the core
+stress (``target = "core"``) of a tow with free sides, or, for tows compressed in a
+die (``loading.lateral = "die"``, the default design), the plate pressure again: the
+die imposes the same uniaxial strain on every column, so the whole tow is the volume
+element and its pressure is the material's stress. The material law goes through the
+FiPy continuum check on the held-out points (``check.nc``, ``check.png``) and is
+exported alongside (``material.*``).
+
+Also written: the paper's square scene as Figs. 4–6 (``fig4_cross_section.png``,
+``fig5_force.png``, ``fig6_coating.png``: the seed's rigid contacts with the sizing
+bond, whose near-linear curve is the expected outcome), the law with the seed-to-seed
+scatter band over the replicate curves (``law_band.png``, designs with replicates),
+and in ``report.md`` the curves' nonlinearity: over the design points, the median of
+(tangent at 4–5 %) / (tangent at 0–1 %) of the replicate-mean pressure.
 """
 from __future__ import annotations
 
@@ -29,7 +40,13 @@ ARTEFACTS = ("cube.nc", "law.json", "law.csv", "law.csv.json", "law.k", "law.inp
              "fit_curves.png", "fit_cv.png", "sweep_force.png", "cross_section.png",
              "material.json",
              "material.csv", "material.csv.json", "material.k", "material.inp", "check.nc",
-             "check.png", "report.md")
+             "check.png", "fig4_cross_section.png", "fig5_force.png", "fig6_coating.png",
+             "report.md")
+OPTIONAL = ("law_band.png",)     #: written when the design has packing replicates
+
+
+def _ratio(v):
+    return "n/a (the curves do not reach 5 %)" if v is None else f"{v:.2f}"
 
 
 def _pct(v):
@@ -53,7 +70,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     from .law.export import write_abaqus, write_csv, write_lsdyna
     from .meso.check import check
     from .micro.result import write_netcdf
-    from .plots import check_figures, law_figures, sweep_figure
+    from .plots import band_figure, check_figures, law_figures, sweep_figure
     from .sweep import Design, run
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -74,7 +91,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
            "points_done": int(cube.attrs.get("points_done", 0))}
     law_path, mat_path = outdir / "law.json", outdir / "material.json"
     law, fresh = _fit_or_reuse(cube, law_path, key, "pressure")
-    material, fresh_m = _fit_or_reuse(cube, mat_path, key, "core")
+    material, fresh_m = _fit_or_reuse(cube, mat_path, key, material_target(cube))
     fresh = fresh or fresh_m
     times["fit"] = time.perf_counter() - t0
 
@@ -90,6 +107,8 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     paths = {"cube.nc": cube_path, "law.json": law_path, "material.json": mat_path}
     exports = [n for n in ARTEFACTS if n not in paths and not n.startswith("check")
                and n != "report.md"]
+    if int(cube.attrs.get("replicates", 0) or 0) > 1:
+        exports.append("law_band.png")
     todo = (fresh or not all((outdir / n).exists() for n in exports)
             or _stamp(outdir, "exports") != key)
     if todo:
@@ -99,8 +118,11 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
             paths[f"{stem}.k"] = write_lsdyna(lw, outdir / f"{stem}.k", at_list, vary=vary)[0]
             paths[f"{stem}.inp"] = write_abaqus(lw, outdir / f"{stem}.inp", at)[0]
         paths["fit_curves.png"], paths["fit_cv.png"] = law_figures(law, cube, outdir)
+        if "law_band.png" in exports:
+            paths["law_band.png"] = band_figure(law, cube, outdir)
         paths["sweep_force.png"] = sweep_figure(cube, outdir)
         paths["cross_section.png"] = _cross_section(design, outdir)
+        paths.update(_paper_figures(outdir))
         _stamp(outdir, "exports", key)
     else:
         _log("reusing exports and plots")
@@ -126,6 +148,67 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     times["check"] = time.perf_counter() - t0
     paths["report.md"] = _report(outdir, cube, law, at, times, material, chk)
     return paths, times
+
+
+def material_target(cube) -> str:
+    """The fit target of the continuum check's material law for ``cube``: ``"pressure"``
+    for tows compressed in a die (uniaxial strain: the whole tow is the volume
+    element), else ``"core"``."""
+    from .scene import Scene
+    text = cube.attrs.get("base_scene")
+    if text and Scene.from_toml_text(text, source="cube base_scene").loading.lateral == "die":
+        return "pressure"
+    return "core"
+
+
+def nonlinearity(cube) -> dict:
+    """Tangent ratio of the pressure curves: per design point (replicate mean of
+    F / W₀), (p(5 %) − p(4 %)) / (p(1 %) − p(0)) from the curve interpolated at those
+    strains; the median, min and max over the points whose curve reaches 5 %.
+
+    A straight line gives 1, a stiffening curve more (issue 12 asks for a median
+    ≥ 1.5 from the main job)."""
+    from .law.fit import stack_points
+    stacked, names = stack_points(cube)
+    strain = cube.strain.values.astype(float)
+    if strain.max() < 0.05 - 1e-12:
+        return {"points": 0, "median": None, "min": None, "max": None}
+    p = (stacked.force / stacked.width.isel(strain=0)).transpose("point", "strain").values
+    ok = (stacked.status.values == 1) if "status" in stacked else np.ones(len(p), bool)
+    fac = np.stack([stacked[n].values.astype(float) for n in names], axis=1) if names \
+        else np.zeros((len(p), 0))
+    _, group = np.unique(fac, axis=0, return_inverse=True)
+    group = np.asarray(group).ravel()
+    ratios = []
+    for g in np.unique(group):
+        rows = np.flatnonzero((group == g) & ok)
+        if rows.size == 0:
+            continue
+        mean = p[rows].mean(axis=0)
+        q = np.interp([0.0, 0.01, 0.04, 0.05], strain, mean)
+        if q[1] > q[0]:
+            ratios.append((q[3] - q[2]) / (q[1] - q[0]))
+    if not ratios:
+        return {"points": 0, "median": None, "min": None, "max": None}
+    r = np.array(ratios)
+    return {"points": int(r.size), "median": float(np.median(r)), "min": float(r.min()),
+            "max": float(r.max())}
+
+
+def _paper_figures(outdir):
+    """Figs. 4–6 of the paper's square scene (the seed's rigid contacts, sizing bond)."""
+    from .micro.model import build_model
+    from .micro.solve import solve
+    from .plots import micro_figures
+    from .scene import Scene
+    scene = Scene.paper().replace({"output.fields": ["force", "coating", "positions"]})
+    model = build_model(scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ds = solve(scene, model=model, progress=False)
+    if ds.attrs["status"] != "completed":
+        raise RuntimeError(f"the paper's scene did not complete: {ds.attrs['message']}")
+    return {p.name: p for p in micro_figures(ds, model, outdir)}
 
 
 def _cross_section(design, outdir):
@@ -198,6 +281,23 @@ def _report(outdir, cube, law, at, times, material, chk):
         rows.append(f"| {name}{' (chosen)' if name == law.model else ''} | "
                     f"{fmt(sc['rms_relative_error'])} | {fmt(sc['max_relative_error'])} |")
     where = ", ".join(f"{k} = {v:g}" for k, v in at.items())
+    nl = nonlinearity(cube)
+    band = (outdir / "law_band.png").exists() and bool(law.scatter)
+    band_row = ("| [law_band.png](law_band.png) | the law and its seed-to-seed scatter band "
+                "over the replicate curves |\n") if band else ""
+    band_img = "![band](law_band.png)\n" if band else ""
+    scatter_text = (f"\nSeed-to-seed scatter: {law.scatter['replicates']} packing replicates "
+                    f"per point; the largest relative standard deviation of the pressure "
+                    f"over the strains > 0 is {100 * law.scatter['max_relative_std']:.1f} % "
+                    "(`scatter` in law.json; `multiscale-tow export --band` writes the "
+                    "band).\n" if law.scatter else "")
+    if material.target == "pressure":
+        material_what = ("plate pressure: in a die every column is compressed alike "
+                         "(uniaxial strain), so the whole tow is the volume element")
+        outline = "rectangle between the die's walls"
+    else:
+        material_what = "core stress"
+        outline = "outline"
     text = f"""# multiscale_tow run
 
 Design: {cube.attrs.get('design_kind')} with {cube.attrs['points_done']} points done,
@@ -212,7 +312,7 @@ exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['ch
 | [cube.nc](cube.nc) | result cube (netCDF, `xarray.open_dataset`) |
 | [law.json](law.json) | fitted law: parameters, covariance, validity, CV errors, held-out points |
 | [law.csv](law.csv) (+ [sidecar](law.csv.json)) | pressure vs strain at {where} |
-| [law.k](law.k) | LS-DYNA: curves, `*DEFINE_TABLE_2D`, `*MAT_057` template (mm-s-tonne, MPa) |
+| [law.k](law.k) | LS-DYNA: one `*DEFINE_CURVE` and one `*MAT_057` per aspect ratio (mm-s-tonne, MPa) |
 | [law.inp](law.inp) | Abaqus: `*HYPERFOAM` test data and `*USER MATERIAL` constants (SI) |
 | [sweep_force.png](sweep_force.png) | force curves of every design point |
 | [cross_section.png](cross_section.png) | Fig. 4 of the design's middle point: filaments coloured by how far they moved from a uniform compression, the coating belt |
@@ -222,6 +322,7 @@ exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['ch
 | [material.csv](material.csv), [material.k](material.k), [material.inp](material.inp) | its exports, same formats and units as above |
 | [check.nc](check.nc) | continuum check: meso vs micro force curves and errors per held-out point |
 | [check.png](check.png) | the check's curves and errors |
+{band_row}| [fig4_cross_section.png](fig4_cross_section.png), [fig5_force.png](fig5_force.png), [fig6_coating.png](fig6_coating.png) | the paper's square scene (Figs. 4–6: the seed's rigid contacts with the sizing bond; its near-linear Fig. 5 is the expected outcome) |
 
 ## Law
 
@@ -234,17 +335,21 @@ Model **{law.model}** fitted to the {law.target} (plate force / initial width), 
 |---|---|---|
 {chr(10).join(rows)}
 
+Nonlinearity: over {nl['points']} design points, the median of (tangent at 4–5 %) /
+(tangent at 0–1 %) of the replicate-mean pressure is {_ratio(nl['median'])} (min
+{_ratio(nl['min'])}, max {_ratio(nl['max'])}; 1 for a straight line).
+{scatter_text}
 ![force curves](sweep_force.png)
 ![cross-section](cross_section.png)
 ![fit](fit_curves.png)
 ![cv](fit_cv.png)
-
+{band_img}
 ## Continuum check
 
-The material law (**{material.model}**, fitted to the core stress; CV RMS
+The material law (**{material.model}**, fitted to the {material_what}; CV RMS
 {_pct(material.cross_validation['rms_relative_error'])}) is the material of the FiPy
-meso model of each held-out point's tow outline, pressed by a rigid plate. Its plate
-force, which no fit saw, against the micro force:
+meso model of each held-out point's tow {outline}, pressed by a rigid plate. Its plate
+force, at points no fit saw, against the micro force:
 **max relative force error {100 * chk.attrs['max_relative_force_error']:.2f} %** over
 {chk.attrs['points_checked']} held-out points (goal ≤ 10 %), mean relative L2 error
 {100 * chk.attrs['mean_relative_l2_force_error']:.2f} %, max width error
@@ -255,6 +360,12 @@ force, which no fit saw, against the micro force:
 ```
 
 ![check](check.png)
+
+## The paper's square scene (Figs. 4–6)
+
+![Fig. 4](fig4_cross_section.png)
+![Fig. 5](fig5_force.png)
+![Fig. 6](fig6_coating.png)
 """
     path = outdir / "report.md"
     path.write_text(text)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["micro_figures", "cross_section", "force_curve", "coating_curve", "law_figures",
-           "check_figures"]
+           "band_figure", "check_figures"]
 
 
 def _plt():
@@ -144,6 +144,63 @@ def law_figures(law, cube, outdir) -> list[Path]:
     fig.savefig(out[1], dpi=150)
     plt.close(fig)
     return out
+
+
+def band_figure(law, cube, outdir, panels=4) -> Path:
+    """law_band.png: at up to ``panels`` design points, the replicate curves (thin), the
+    law (line) and its seed-to-seed band, law × (1 ∓ relative std) from the law's
+    ``scatter`` (the largest over the design points, per strain)."""
+    import warnings
+    from .law.fit import ValidityWarning, prepare
+    plt = _plt()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    data = prepare(cube, law.target)
+    groups = np.unique(data.group)
+    pick = groups[np.unique(np.linspace(0, len(groups) - 1, min(panels, len(groups)))
+                            .round().astype(int))]
+    held = [tuple(h.values()) for h in law.held_out]
+    ncol = min(len(pick), 2)
+    nrow = -(-len(pick) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.3 * nrow + 0.4),
+                             sharey=True, squeeze=False)
+    for ax in axes.ravel()[len(pick):]:
+        ax.set_visible(False)
+    dense = np.linspace(0, data.strain.max(), 120)
+    pos = np.asarray(law.scatter.get("strain", []), float) > 0
+    for ax, g in zip(axes.ravel(), pick):
+        rows = data.rows([g])
+        fac = {n: float(data.factors[rows[0], j]) for j, n in enumerate(data.names)}
+        for r in rows:
+            ax.plot(100 * data.strain, data.p[r] / 1e3, color="0.55", lw=0.8)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ValidityWarning)
+            mean = law.stress(dense, **fac)
+        ax.plot(100 * dense, mean / 1e3, color="C0", lw=1.6, label=f"law '{law.model}'")
+        if pos.any():
+            # the band as the exports write it (--band), from the strains > 0
+            rel = np.interp(dense, np.asarray(law.scatter["strain"], float)[pos],
+                            np.asarray(law.scatter["relative_std"], float)[pos])
+            ax.fill_between(100 * dense, mean * (1 - rel) / 1e3, mean * (1 + rel) / 1e3,
+                            color="C0", alpha=0.2, lw=0, label="seed-to-seed ±1 std")
+        parts = [f"{n.split('.')[-1]} {v:.3g}" for n, v in fac.items()]
+        title = "\n".join(", ".join(parts[i:i + 2]) for i in range(0, len(parts), 2))
+        ax.set_title(title + (" (held out)" if tuple(fac.values()) in held else ""),
+                     fontsize=8)
+        ax.set_xlabel("transverse strain [%]")
+        ax.grid(alpha=0.3)
+    for row in axes:
+        row[0].set_ylabel(f"{law.target} [kPa]")
+    axes[0][0].plot([], [], color="0.55", lw=0.8, label=f"{len(rows)} packing replicates")
+    axes[0][0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"the law and its scatter band over the replicate curves "
+                 f"(max relative std {100 * law.scatter.get('max_relative_std', np.nan):.0f} %)",
+                 fontsize=9)
+    fig.tight_layout()
+    path = outdir / "law_band.png"
+    fig.savefig(path, dpi=140)
+    plt.close(fig)
+    return path
 
 
 def sweep_figure(cube, outdir) -> Path:

@@ -69,6 +69,19 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
     centre = (0.0, 0.0) if model.quarter else (
         0.5 * (X[:, 0].max() + X[:, 0].min()), 0.5 * (X[:, 1].max() + X[:, 1].min()))
     t = scene.tow
+    if scene.loading.lateral == "die":
+        # in a die the tow is a rectangle between rigid walls: the continuum is the
+        # rectangle of the die (walls at the filaments' initial extent), under the plate
+        if t.shape != "rectangle":
+            raise CheckError(f"loading.lateral = 'die' with tow.shape = {t.shape!r}: the "
+                             "meso model holds the whole side of a rectangular tow at the "
+                             "die's wall, it has no wall contact for a tow that first "
+                             "spreads into the die (use tow.shape = 'rectangle')")
+        right = float(X[:, 0].max()) + t.fiber_diameter / 2 - centre[0]
+        top = float(X[:, 1].max()) + t.fiber_diameter / 2 - centre[1]
+        poly = np.array([[0.0, 0.0], [right, 0.0], [right, top], [0.0, top]])
+        mesh = polygon_mesh(poly, top / cells_per_thickness)
+        return compress(mesh, material, strains, top=top, wall=right)
     if t.packing == "random" or t.filaments or scene.contact.law == "wavy":
         # a disordered packing's upper envelope is a staircase of single filaments: the
         # continuum is the ellipse that envelops it (where the tow's Vf is measured)
@@ -138,22 +151,28 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     ``points``: ``"held-out"`` (the points the law records as never fitted), ``"all"``,
     or an integer K (the first K held-out points).
     """
-    if law.target != "core":
-        raise CheckError(
-            f"the law was fitted to target {law.target!r}, a tow-level quantity; the meso "
-            "model needs a material law: fit it with target 'core' "
-            "(multiscale-tow fit CUBE.nc --target core)")
     if "base_scene" not in cube.attrs:
         raise CheckError("the cube has no 'base_scene' attribute: is it a multiscale_tow "
                          "sweep cube?")
     base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
-    if base.tow.shape != "ellipse":
-        raise CheckError(f"tow.shape = {base.tow.shape!r}: the meso model meshes the "
-                         "outline of an elliptical tow only")
-    if base.loading.lateral != "free":
-        raise CheckError(f"the cube's tows were compressed in a die (loading.lateral = "
-                         f"{base.loading.lateral!r}); the meso model has free sides, so "
-                         "it cannot check this cube")
+    die = base.loading.lateral == "die"
+    # in a die the plate imposes the same strain on every column (uniaxial strain), so
+    # the whole tow is the volume element and its pressure is the material's stress
+    materials = ("core", "pressure") if die else ("core",)
+    if law.target not in materials:
+        raise CheckError(
+            f"the law was fitted to target {law.target!r}, a tow-level quantity; the meso "
+            "model needs a material law: fit it with target "
+            + " or ".join(repr(m) for m in materials)
+            + " (multiscale-tow fit CUBE.nc --target core)")
+    if base.loading.lateral == "free" and base.tow.shape != "ellipse":
+        raise CheckError(f"tow.shape = {base.tow.shape!r} with free sides: the meso model "
+                         "meshes the outline of an elliptical tow, or a rectangular one in "
+                         "a die (loading.lateral = 'die')")
+    if base.loading.lateral == "die" and base.tow.shape != "rectangle":
+        raise CheckError(f"loading.lateral = 'die' with tow.shape = {base.tow.shape!r}: the "
+                         "meso model checks a tow in a die only when it is a rectangle "
+                         "that fills the die (tow.shape = 'rectangle')")
     stacked, names, chosen, held = select_points(law, cube, points)
     strains = cube.strain.values.astype(float)
     n, m = len(chosen), strains.size

@@ -155,30 +155,39 @@ class Faces:
     sym_x: np.ndarray      # on the plane x = 0
     sym_y: np.ndarray      # on the plane y = 0
     top: np.ndarray        # may touch the plate
+    wall: np.ndarray       # on the die's side wall x = wall (none without a die)
 
 
-def classify(op: Operator, tol=None) -> Faces:
+def classify(op: Operator, tol=None, wall=None) -> Faces:
+    """Boundary faces by role; ``wall`` [m] is the x of a die's side wall (or None)."""
     fc = op.face_centres[op.bface]
     n = op.face_normals[op.bface]
     ext = float(np.abs(op.face_centres).max())
     tol = 1e-9 * ext if tol is None else tol
     sym_x = (np.abs(fc[:, 0]) <= tol) & (n[:, 0] < -0.99)
     sym_y = (np.abs(fc[:, 1]) <= tol) & (n[:, 1] < -0.99)
-    top = ~sym_x & ~sym_y & (n[:, 1] > 1e-3)
-    return Faces(sym_x, sym_y, top)
+    on_wall = np.zeros(len(fc), bool) if wall is None else \
+        (np.abs(fc[:, 0] - wall) <= tol) & (n[:, 0] > 0.99)
+    top = ~sym_x & ~sym_y & ~on_wall & (n[:, 1] > 1e-3)
+    return Faces(sym_x, sym_y, top, on_wall)
 
 
-def compress(mesh, material: Material, strains, *, top=None, tolerance=1e-9,
+def compress(mesh, material: Material, strains, *, top=None, wall=None, tolerance=1e-9,
              max_iterations=25, max_cutbacks=6, max_active_set_loops=30, progress=None):
     """Press a rigid frictionless plate on the quarter tow ``mesh`` to each ``strains``.
 
     The quarter lies in x ≥ 0, y ≥ 0 with symmetry planes x = 0 and y = 0; the plate
     starts at ``top`` (default the highest vertex) and moves to ``top (1 − ε)``.
+    ``wall`` [m]: the x of a die's rigid frictionless side wall (``loading.lateral =
+    "die"``), which holds the faces of the mesh that lie on it at u_x = 0 (the tow
+    in a die is a rectangle, so the wall touches its whole side from the start).
     Returns an ``xarray.Dataset`` on the ``strain`` coordinate, full-tow forces [N/m].
     """
     t0 = time.perf_counter()
     op = build_operator(mesh)
-    faces = classify(op)
+    faces = classify(op, wall=wall)
+    if wall is not None and not faces.wall.any():
+        raise ValueError(f"wall = {wall!r} m: no boundary face of the mesh lies on it")
     strains = np.asarray(strains, float)
     if strains.ndim != 1 or strains.size == 0 or np.any(np.diff(strains) < 0) or strains[0] < 0:
         raise ValueError("strains must be a non-empty increasing array of values ≥ 0")
@@ -189,7 +198,7 @@ def compress(mesh, material: Material, strains, *, top=None, tolerance=1e-9,
     active = np.zeros(nb, bool)
     U = np.zeros(op.n_dofs)
     out = {k: np.full(strains.size, np.nan) for k in
-           ("force", "bottom_force", "contact_width", "width", "thickness",
+           ("force", "bottom_force", "wall_force", "contact_width", "width", "thickness",
             "max_compressive_stress", "max_lateral_stress", "residual")}
     ints = {k: np.zeros(strains.size, np.int32) for k in
             ("converged", "newton_iterations", "active_set_iterations", "contact_faces",
@@ -203,6 +212,7 @@ def compress(mesh, material: Material, strains, *, top=None, tolerance=1e-9,
         value = np.zeros((nb, 2))
         fixed[faces.sym_x, 0] = True
         fixed[faces.sym_y, 1] = True
+        fixed[faces.wall, 0] = True            # the die's wall: u_x = 0, no friction
         fixed[active, 1] = True
         value[active, 1] = y_plate - yb[active]
         return Boundary(fixed, value), y_plate
@@ -274,6 +284,7 @@ def compress(mesh, material: Material, strains, *, top=None, tolerance=1e-9,
         Ub = U[2 * nc:].reshape(nb, 2)
         out["force"][k] = -2.0 * float(t[active, 1].sum())
         out["bottom_force"][k] = 2.0 * float(t[faces.sym_y, 1].sum())
+        out["wall_force"][k] = -2.0 * float(t[faces.wall, 0].sum())
         out["contact_width"][k] = 2.0 * float(fv[active][:, :, 0].max()) if active.any() else 0.0
         out["width"][k] = 2.0 * float((op.face_centres[op.bface, 0] + Ub[:, 0]).max())
         out["thickness"][k] = 2.0 * top * (1 - target)
@@ -288,12 +299,14 @@ def compress(mesh, material: Material, strains, *, top=None, tolerance=1e-9,
         if progress is not None:
             progress(k, strains.size)
     return _dataset(strains, out, ints, op, material, status, message,
-                    time.perf_counter() - t0, top)
+                    time.perf_counter() - t0, top, wall)
 
 
 _META = {
     "force": ("N/m", "compressive plate force per metre of tow length, full tow"),
     "bottom_force": ("N/m", "reaction of the symmetry plane y = 0, full tow (balance check)"),
+    "wall_force": ("N/m", "compressive force on each side wall of the die, full tow "
+                   "thickness (0 without a die)"),
     "contact_width": ("m", "width of the plate contact, full tow"),
     "width": ("m", "deformed tow width"),
     "thickness": ("m", "tow thickness (plate to plate)"),
@@ -308,7 +321,7 @@ _META = {
 }
 
 
-def _dataset(strains, out, ints, op, material, status, message, wall, top):
+def _dataset(strains, out, ints, op, material, status, message, wall_time, top, wall):
     data = {}
     for k, v in {**out, **ints}.items():
         units, long_name = _META[k]
@@ -318,8 +331,9 @@ def _dataset(strains, out, ints, op, material, status, message, wall, top):
                          "transverse strain: thickness reduction / initial thickness"})}
     attrs = {"model": "meso: plane-strain finite volumes (FiPy mesh), small strain, quarter",
              "status": status, "message": message, "cells": op.n_cells,
-             "boundary_faces": op.n_bfaces, "wall_time": wall,
+             "boundary_faces": op.n_bfaces, "wall_time": wall_time,
              "initial_thickness": 2 * top,
+             "lateral": "free" if wall is None else "die",
              "lateral_stiffness_ratio": material.lateral_stiffness_ratio,
              "lateral_ratio": material.lateral_ratio, "shear_ratio": material.shear_ratio}
     return xr.Dataset(data, coords=coords, attrs=attrs)

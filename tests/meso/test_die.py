@@ -1,0 +1,55 @@
+"""The meso model of a rectangular tow in a die (``loading.lateral = "die"``): rigid
+frictionless side walls hold u_x = 0 on the tow's sides, so the plate's compression
+is uniaxial strain and the continuum must carry exactly the law's pressure; the wall
+carries the law's lateral stress."""
+import numpy as np
+import pytest
+
+from multiscale_tow.meso.material import Material
+from multiscale_tow.meso.mesh import polygon_mesh
+from multiscale_tow.meso.solve import compress
+
+A, N, LAM = 3e6, 2.5, 0.3          # p = A e^N [Pa]; σxx / σyy under uniaxial strain
+
+
+def _material():
+    return Material(lambda e: A * np.asarray(e) ** N,
+                    lambda e: A * N * np.asarray(e) ** (N - 1),
+                    lateral_stiffness_ratio=1.0, lateral_ratio=LAM, shear_ratio=0.2,
+                    floor_strain=1e-4)
+
+
+def _rectangle(right, top, cells=6):
+    return polygon_mesh(np.array([[0, 0], [right, 0], [right, top], [0, top]]), top / cells)
+
+
+def test_a_rectangle_in_a_die_carries_the_law_exactly():
+    right, top = 2e-4, 5e-5
+    eps = np.linspace(0.0, 0.25, 11)
+    ds = compress(_rectangle(right, top), _material(), eps, top=top, wall=right)
+    assert ds.attrs["status"] == "completed" and ds.attrs["lateral"] == "die"
+    p = A * eps ** N
+    # full tow: width 2 right, thickness 2 top (the small-strain model keeps the areas)
+    np.testing.assert_allclose(ds.force.values, 2 * right * p, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(ds.wall_force.values, 2 * top * LAM * p, rtol=1e-8, atol=1e-12)
+    # balance: the symmetry plane y = 0 carries what the plate pushes
+    np.testing.assert_allclose(ds.bottom_force.values, ds.force.values, rtol=1e-8, atol=1e-12)
+    # the width is held by the wall and the plate touches the whole top
+    np.testing.assert_allclose(ds.width.values, 2 * right, rtol=1e-12)
+    np.testing.assert_allclose(ds.contact_width.values[1:], 2 * right, rtol=1e-12)
+
+
+def test_without_the_wall_the_same_rectangle_spreads_and_carries_less():
+    right, top = 2e-4, 5e-5
+    eps = np.linspace(0.0, 0.1, 6)
+    free = compress(_rectangle(right, top), _material(), eps, top=top)
+    die = compress(_rectangle(right, top), _material(), eps, top=top, wall=right)
+    assert free.attrs["lateral"] == "free"
+    assert np.all(free.width.values[1:] > 2 * right)
+    assert np.all(free.force.values[1:] < die.force.values[1:])
+    np.testing.assert_array_equal(free.wall_force.values, 0.0)
+
+
+def test_a_wall_off_the_mesh_is_refused():
+    with pytest.raises(ValueError, match="no boundary face"):
+        compress(_rectangle(2e-4, 5e-5), _material(), [0.0, 0.01], wall=3e-4)
