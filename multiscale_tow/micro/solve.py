@@ -45,6 +45,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                          stability=scene.solver.stability,
                          method=scene.solver.method,
                          linear_solver=scene.solver.linear_solver)
+    linear_solver = opts.linear_solver
     n_inc = scene.loading.increments
     strains = np.linspace(0.0, scene.loading.final_strain, n_inc + 1)
     want_pos = "positions" in scene.output.fields
@@ -161,6 +162,9 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             status, message = failed
             break
         records[n] = _record(model, prob, u, rep, iters, sub, cut, converged=True)
+        if opts.linear_solver != linear_solver:
+            # SuperLU took over that increment only: the next goes back to the LDLᵀ
+            opts = replace(opts, linear_solver=linear_solver)
         if want_pos:
             positions[n] = u.reshape(-1, 2)
         if bar is not None:
