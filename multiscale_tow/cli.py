@@ -88,11 +88,12 @@ def _fit(args):
     law.to_json(args.output)
     print("fit: " + fit_counts(law, args.exclude_unstable, args.include_irreproducible),
           file=sys.stderr)
-    print(f"{'model':<12} {'CV rms rel. error':>18} {'CV max rel. error':>18}")
+    print(f"{'model':<12} {'CV rms rel. error':>18} {'CV max rel. error':>18} {'rising':>7}")
     for name, sc in law.cross_validation["all_models"].items():
         rms, mx = sc["rms_relative_error"], sc["max_relative_error"]
         mark = " <- chosen" if name == law.model else ""
-        print(f"{name:<12} {_pct(rms):>18} {_pct(mx):>18}{mark}")
+        rising = {True: "yes", False: "no"}.get(sc.get("monotone"), "?")
+        print(f"{name:<12} {_pct(rms):>18} {_pct(mx):>18} {rising:>7}{mark}")
     print(f"fit: law {law.model} ({law.target}), monotone: {law.monotone}; wrote {args.output}",
           file=sys.stderr)
     if args.plots:

@@ -607,11 +607,18 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
 
 def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.2, seed=0,
         include_irreproducible=False):
-    """The best law for a cube (lowest cross-validated RMS error) or the one named."""
+    """The best law for a cube or the one named.
+
+    The best is the lowest cross-validated RMS error among the laws that increase
+    monotonically over the fitted points (a forming code needs a loading curve that
+    rises); only when none does, the lowest of all, with ``monotone = False``."""
     models = ALL_MODELS if model is None else (model,)
     laws, scores, data, train, held = fit_all(cube, models, target, exclude_unstable,
                                               include_irreproducible, hold_out, seed)
-    best = model or min(scores, key=lambda m: (scores[m]["rms_relative_error"]
+    for m in models:
+        scores[m]["monotone"] = bool(check_monotone(laws[m], data, train))
+    rising = [m for m in models if scores[m]["monotone"]] or list(models)
+    best = model or min(rising, key=lambda m: (scores[m]["rms_relative_error"]
                                                if scores[m]["rms_relative_error"] is not None
                                                else np.inf))
     law = laws[best]
@@ -650,7 +657,7 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
                              "through the thickness), C66/C22 = shear_ratio: not measured "
                              "by plate compression; multiscale-tow check --shear-ratio "
                              "overrides it")
-    law.monotone = check_monotone(law, data, train)
+    law.monotone = scores[best]["monotone"]
     law.rupture = fit_rupture(data, law.regressors, train)
     law.scatter = replicate_scatter(data)
     return law

@@ -289,3 +289,22 @@ coating_thickness = [2e-6, 5e-6, 10e-6]
     again = Law.from_json(law.to_json())
     assert again.rupture_strain(aspect_ratio=2.0, coating_thickness=5e-6) == \
         law.rupture_strain(aspect_ratio=2.0, coating_thickness=5e-6)
+
+
+def test_the_best_law_is_the_best_that_rises():
+    """A forming code needs a loading curve that rises: a cube whose curves dip between
+    two strains is followed exactly by the spline (CV error ~0) but the spline then
+    falls there, so the lowest-CV law that rises everywhere is chosen."""
+    cube = synthetic_cube("toll", noise=0.0)
+    f = cube.force.values.copy()
+    f[..., 9] = 0.5 * (f[..., 8] + f[..., 7])          # below the strain before it
+    cube["force"].values[:] = f
+    law = fit(cube)
+    scores = law.cross_validation["all_models"]
+    assert scores["spline"]["monotone"] is False
+    assert scores["spline"]["rms_relative_error"] < 1e-9
+    rising = {m: s["rms_relative_error"] for m, s in scores.items() if s["monotone"]}
+    assert law.model == min(rising, key=rising.get) and law.monotone
+    # asked for by name, the falling spline is given, and says so
+    named = fit(cube, model="spline")
+    assert named.model == "spline" and named.monotone is False
