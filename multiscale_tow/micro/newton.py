@@ -40,9 +40,11 @@ eigenvalues of K on the free dofs; at every converged state that count is report
 (``negative_eigenvalues``). Two factorisers (``solver.linear_solver``):
 
 * ``"qdldl"`` (``"auto"`` when the package is installed): the LDLᵀ of `qdldl` with an
-  AMD ordering whose symbolic analysis is kept while the sparsity pattern holds, so a
-  new tangent costs only the numeric factorisation (6 ms against SuperLU's 52 ms for
-  the 24,000 dofs of a 12K tow, with less fill);
+  AMD ordering whose symbolic analysis is kept while the nonzeros stay within the
+  structure it was made for (the problem's ``UpperTangent``: its upper triangle, with
+  the slots of near-contact pairs kept as stored zeros, so that a closing contact
+  needs no new analysis), so a new tangent costs only the numeric factorisation (3 ms
+  against SuperLU's 52 ms for the 24,000 dofs of a 12K random tow);
 * ``"superlu"`` (the pure-scipy fallback): SuperLU in the problem's ordering with
   diagonal pivoting (``U``'s diagonal is then ``D``).
 
