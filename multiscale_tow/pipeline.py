@@ -91,7 +91,14 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
            "points_done": int(cube.attrs.get("points_done", 0))}
     law_path, mat_path = outdir / "law.json", outdir / "material.json"
     law, fresh = _fit_or_reuse(cube, law_path, key, "pressure")
-    material, fresh_m = _fit_or_reuse(cube, mat_path, key, material_target(cube))
+    if material_target(cube) == "pressure":
+        # a die: the material law is the pressure law itself (no second fit)
+        fresh_m = fresh or not mat_path.exists()
+        if fresh_m:
+            law.to_json(mat_path)
+        material = law
+    else:
+        material, fresh_m = _fit_or_reuse(cube, mat_path, key, "core")
     fresh = fresh or fresh_m
     times["fit"] = time.perf_counter() - t0
 
@@ -318,7 +325,7 @@ exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['ch
 | [cross_section.png](cross_section.png) | Fig. 4 of the design's middle point: filaments coloured by how far they moved from a uniform compression, the coating belt |
 | [fit_curves.png](fit_curves.png) | the law against the micro curves (held-out points open) |
 | [fit_cv.png](fit_cv.png) | cross-validated error per model |
-| [material.json](material.json) | material law (core stress vs strain), the one the continuum check uses |
+| [material.json](material.json) | the material law the continuum check uses: the core stress vs strain, or for tows in a die the pressure law again |
 | [material.csv](material.csv), [material.k](material.k), [material.inp](material.inp) | its exports, same formats and units as above |
 | [check.nc](check.nc) | continuum check: meso vs micro force curves and errors per held-out point |
 | [check.png](check.png) | the check's curves and errors |

@@ -223,7 +223,10 @@ def sweep_figure(cube, outdir) -> Path:
         fig.colorbar(sm, ax=ax, label=first)
     ax.set_xlabel("transverse strain [%]")
     ax.set_ylabel("plate force, full tow [kN/m]")
-    ax.set_title(f"sweep: {stacked.sizes['point']} design points")
+    reps = cube.sizes.get("replicate", 0)
+    n = stacked.sizes["point"]
+    ax.set_title(f"sweep: {n // reps} design points × {reps} packing replicates" if reps
+                 else f"sweep: {n} design points")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     path = outdir / "sweep_force.png"

@@ -1,4 +1,4 @@
-"""The default sweep with 1 and 2 workers, and the runner's overhead per point; the
+"""The lattice sweep (data/lattice_design.toml) with 1 and 2 workers, and the runner's overhead per point; the
 parallel efficiency of a random-packing design on 2 workers.
 
 The overhead is (runner with 1 worker − the same solves in a plain loop) / points;
@@ -24,10 +24,12 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from _machine import busy_s  # studies/_machine.py: how busy the machine is
 import warnings
 
+import multiscale_tow
 from multiscale_tow import solve
 from multiscale_tow.sweep import Design, run
 
@@ -141,7 +143,10 @@ def main(argv=None):
         random_efficiency(args.repeat, args.max_foreign, semi_axes=args.tow)
     if args.case == "random":
         return
-    design = Design.default()
+    # the lattice design (the default until the fourth session): 36 very small solves,
+    # where the runner's own cost per point shows
+    design = Design.from_toml(Path(multiscale_tow.__file__).parent / "data"
+                              / "lattice_design.toml")
     points = design.points()
     res = {}
     for label, workers in (("1 worker", 1), ("2 workers", 2)):
@@ -162,7 +167,7 @@ def main(argv=None):
                 solve(design.scene(p))
         loop.append(time.perf_counter() - t0)
     res["plain loop of solve"] = statistics.median(loop)
-    print(f"default sweep: {len(points)} points")
+    print(f"lattice sweep: {len(points)} points")
     print("| run | wall time [s] (median of %d) |" % args.repeat)
     print("|---|---|")
     for k, v in res.items():

@@ -187,10 +187,15 @@ def scatter_band(law, strain):
         raise ExportError("this law has no 'scatter' entry (seed-to-seed spread of the "
                           "pressure): --band needs a law fitted on a cube with replicates")
     e = np.asarray(sc["strain"], float)
-    r = np.asarray(sc["relative_std"], float)
-    if e.shape != r.shape or e.size == 0 or not np.all(np.isfinite(r)) or np.any(r < 0):
+    r = np.asarray([np.nan if v is None else v for v in sc["relative_std"]], float)
+    if e.shape != r.shape or e.size == 0 or np.any(r < 0):
         raise ExportError("the law's 'scatter' entry is malformed: 'strain' and "
-                          "'relative_std' must be equal-length lists of finite values >= 0")
+                          "'relative_std' must be equal-length lists of values >= 0")
+    # strain 0 has no scatter (null): the band there is the first strain's
+    keep = np.isfinite(r) & np.isfinite(e)
+    if not keep.any():
+        raise ExportError("the law's 'scatter' entry has no finite relative_std")
+    e, r = e[keep], r[keep]
     order = np.argsort(e)
     return np.interp(strain, e[order], r[order])
 

@@ -684,12 +684,13 @@ def replicate_scatter(data) -> dict:
     if points == 0:
         return {}
     pos = data.strain > 0
+    rel[~pos] = np.nan          # at zero strain the pressure is round-off: no scatter
     return {"replicates": int(data.replicates), "max_relative_std": float(np.nanmax(rel[pos])),
             "design_points": int(points), "strain": data.strain.tolist(),
             "relative_std": [None if not np.isfinite(v) else float(v) for v in rel],
             "definition": "per strain: the largest over design points of std/mean of the "
                           "pressure over packing replicates (ddof = 1); max_relative_std: "
-                          "its maximum over the strains > 0 of validity"}
+                          "its maximum over the strains > 0 of validity; null at strain 0"}
 
 
 def fit_rupture(data, reg, idx=None):

@@ -395,6 +395,16 @@ def test_band_csv_lsdyna_abaqus(tmp_path):
     assert read_abaqus(inp)["uniaxial"].shape == (2, 2)            # unchanged test data
 
 
+def test_a_band_without_scatter_at_zero_strain_holds_its_first_value(tmp_path):
+    # a fitted law has no scatter at strain 0 (null in the JSON): the band starts with
+    # the first strain's value and is the same as the list without that entry
+    law = power_law(scatter=dict(SCATTER, strain=[0.0, 0.02, 0.05],
+                                 relative_std=[None, 0.08, 0.2]))
+    from multiscale_tow.law.export import scatter_band
+    np.testing.assert_allclose(scatter_band(law, np.array([0.0, 0.01, 0.035, 0.05])),
+                               [0.08, 0.08, 0.14, 0.2], rtol=1e-14)
+
+
 def test_band_refused_without_scatter(tmp_path):
     for fmt in ("csv", "lsdyna", "abaqus"):
         with pytest.raises(ExportError, match="no 'scatter' entry"):

@@ -57,6 +57,9 @@ def test_the_fit_uses_every_replicate_and_writes_the_scatter(cube):
     expected = np.nanmax(rel[:, 1:])
     assert sc["max_relative_std"] == pytest.approx(expected, rel=1e-9)
     assert 0 < sc["max_relative_std"] < 1
+    # per strain, the same largest relative std; none at zero strain (round-off there)
+    assert sc["relative_std"][0] is None
+    np.testing.assert_allclose(sc["relative_std"][1:], np.nanmax(rel, axis=0)[1:], rtol=1e-9)
     # held-out design points are whole: no replicate of theirs was used
     held = {pt["coating_thickness"] for pt in law.held_out}
     assert len(held) == 1                         # 20 % of 5 design points
