@@ -53,3 +53,69 @@ def test_without_the_wall_the_same_rectangle_spreads_and_carries_less():
 def test_a_wall_off_the_mesh_is_refused():
     with pytest.raises(ValueError, match="no boundary face"):
         compress(_rectangle(2e-4, 5e-5), _material(), [0.0, 0.01], wall=3e-4)
+
+
+DIE_DESIGN = """
+kind = "grid"
+replicates = 2
+[base.tow]
+semi_axes = [0.06e-3, 0.025e-3]
+fiber_diameter = 7e-6
+packing = "random"
+volume_fraction = 0.5
+symmetry = "full"
+shape = "rectangle"
+[base.contact]
+law = "wavy"
+waviness_height = 1.94e-6
+waviness_span = 6.78e-4
+[base.coating]
+thickness = 0.0
+[base.solver]
+method = "minimise"
+max_iterations = 100
+[base.loading]
+lateral = "die"
+final_strain = 0.1
+increments = 5
+[factors]
+fiber_modulus = [200e9, 250e9, 300e9, 350e9, 400e9]
+"""
+
+
+def test_the_check_of_a_die_cube_predicts_the_plate_force_from_the_pressure_law(tmp_path):
+    """End to end on a die cube: the pressure law is the material, the meso rectangle
+    carries it exactly, so the meso force is law × die width at every strain and the
+    check's error is the law's, against the replicate mean, at points it never saw."""
+    import warnings
+
+    from multiscale_tow.law.fit import fit
+    from multiscale_tow.meso.check import CheckError, check
+    from multiscale_tow.sweep import Design, run
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cube = run(Design.from_toml_text(DIE_DESIGN), tmp_path / "c.nc", workers=1,
+                   progress=False)
+        law = fit(cube)                     # target pressure
+        ds = check(law, cube, points="all")
+    assert cube.attrs["points_failed"] == 0
+    assert ds.sizes["point"] == 5 and (ds.converged_meso == 1).all()
+    eps = ds.strain.values
+    for k in range(5):
+        E = float(ds.fiber_modulus[k])
+        sel = cube.sel(fiber_modulus=E)
+        np.testing.assert_allclose(ds.force_micro.values[k],
+                                   sel.force.mean("replicate").values, rtol=1e-12)
+        # the die's width: the filaments' initial extent (the same for both seeds' walls
+        # to within a diameter; the meso model takes the point's own scene)
+        width = float(ds.width_meso.values[k, 0])
+        np.testing.assert_allclose(ds.force_meso.values[k],
+                                   width * law.stress(eps, fiber_modulus=E), rtol=1e-7,
+                                   atol=1e-9 * float(ds.force_meso.values[k].max()))
+    err = np.abs(ds.force_meso.values - ds.force_micro.values).max(1) \
+        / ds.force_micro.values.max(1)
+    np.testing.assert_allclose(ds.max_relative_force_error.values, err, rtol=1e-12)
+    # a law of another tow-level target is still refused for a die cube
+    law_s = fit(cube, target="stress", model="power")
+    with pytest.raises(CheckError, match="'core' or 'pressure'"):
+        check(law_s, cube)
