@@ -264,6 +264,8 @@ def check_figures(check, outdir) -> list[Path]:
     bx.bar(x - 0.2, err, 0.4, label="max relative force error")
     bx.bar(x + 0.2, l2, 0.4, label="relative L2 force error")
     bx.axhline(10, color="k", ls="--", lw=0.8, label="goal 10 %")
+    top = max(np.nanmax(np.concatenate([err, l2])) if n else 0.0, 10.0)
+    bx.set_ylim(0, 1.15 * top if np.isfinite(top) else 12.0)
     bx.set_xlabel("checked point")
     bx.set_ylabel("error [%]")
     bx.set_title(f"max over points {100 * check.attrs['max_relative_force_error']:.1f} %")
