@@ -92,7 +92,7 @@ def _fit(args):
     for name, sc in law.cross_validation["all_models"].items():
         rms, mx = sc["rms_relative_error"], sc["max_relative_error"]
         mark = " <- chosen" if name == law.model else ""
-        rising = {True: "yes", False: "no"}.get(sc.get("monotone"), "?")
+        rising = "-" if rms is None else {True: "yes", False: "no"}.get(sc.get("monotone"), "?")
         print(f"{name:<12} {_pct(rms):>18} {_pct(mx):>18} {rising:>7}{mark}")
     print(f"fit: law {law.model} ({law.target}), monotone: {law.monotone}; wrote {args.output}",
           file=sys.stderr)
