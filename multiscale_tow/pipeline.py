@@ -115,7 +115,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     exports = [n for n in ARTEFACTS if n not in paths and not n.startswith("check")
                and n != "report.md"]
     if int(cube.attrs.get("replicates", 0) or 0) > 1:
-        exports.append("law_band.png")
+        exports += list(OPTIONAL)
     todo = (fresh or not all((outdir / n).exists() for n in exports)
             or _stamp(outdir, "exports") != key)
     if todo:
@@ -158,40 +158,33 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
 
 
 def material_target(cube) -> str:
-    """The fit target of the continuum check's material law for ``cube``: ``"pressure"``
-    for tows compressed in a die (uniaxial strain: the whole tow is the volume
-    element), else ``"core"``."""
+    """The fit target of the continuum check's material law for ``cube``: the preferred
+    of ``meso.check.MATERIAL_TARGETS`` for its ``loading.lateral`` (``"pressure"`` in a
+    die, ``"core"`` with free sides)."""
+    from .meso.check import MATERIAL_TARGETS
     from .scene import Scene
     text = cube.attrs.get("base_scene")
-    if text and Scene.from_toml_text(text, source="cube base_scene").loading.lateral == "die":
-        return "pressure"
-    return "core"
+    lateral = (Scene.from_toml_text(text, source="cube base_scene").loading.lateral
+               if text else "free")
+    return MATERIAL_TARGETS[lateral][0]
 
 
 def nonlinearity(cube) -> dict:
     """Tangent ratio of the pressure curves: per design point (replicate mean of
     F / W₀), (p(5 %) − p(4 %)) / (p(1 %) − p(0)) from the curve interpolated at those
-    strains; the median, min and max over the points whose curve reaches 5 %.
+    strains; the median, min and max over the usable points (those a fit uses).
 
     A straight line gives 1, a stiffening curve more (issue 12 asks for a median
     ≥ 1.5 from the main job)."""
-    from .law.fit import stack_points
-    stacked, names = stack_points(cube)
+    from .law.fit import prepare
     strain = cube.strain.values.astype(float)
     if strain.max() < 0.05 - 1e-12:
         return {"points": 0, "median": None, "min": None, "max": None}
-    p = (stacked.force / stacked.width.isel(strain=0)).transpose("point", "strain").values
-    ok = (stacked.status.values == 1) if "status" in stacked else np.ones(len(p), bool)
-    fac = np.stack([stacked[n].values.astype(float) for n in names], axis=1) if names \
-        else np.zeros((len(p), 0))
-    _, group = np.unique(fac, axis=0, return_inverse=True)
-    group = np.asarray(group).ravel()
+    # the fit's own view of the cube: usable curves, F / W₀, rows grouped by design point
+    data = prepare(cube, "pressure")
     ratios = []
-    for g in np.unique(group):
-        rows = np.flatnonzero((group == g) & ok)
-        if rows.size == 0:
-            continue
-        mean = p[rows].mean(axis=0)
+    for g in np.unique(data.group):
+        mean = data.p[data.rows([g])].mean(axis=0)
         q = np.interp([0.0, 0.01, 0.04, 0.05], strain, mean)
         if q[1] > q[0]:
             ratios.append((q[3] - q[2]) / (q[1] - q[0]))

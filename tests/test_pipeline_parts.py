@@ -23,6 +23,8 @@ def _cube(p_of_strain, replicates=None, width0=2e-3):
     shape = p.shape
     return xr.Dataset({"force": (dims, p * width0),
                        "width": (dims, np.full(shape, width0) * (1 + 0.05 * strain)),
+                       "converged": (dims, np.ones(shape, np.int8)),
+                       "volume_fraction": (dims, 0.5 / (1 - np.broadcast_to(strain, shape))),
                        "status": (dims[:-1], np.ones(shape[:-1], np.int8))}, coords=coords)
 
 

@@ -34,6 +34,12 @@ class CheckError(ValueError):
     """A law and cube that cannot be checked against each other."""
 
 
+#: fit targets usable as the meso material, by ``loading.lateral``, the preferred first:
+#: in a die the plate imposes the same strain on every column (uniaxial strain), so the
+#: whole tow is the volume element and its pressure is the material's stress
+MATERIAL_TARGETS = {"free": ("core",), "die": ("pressure", "core")}
+
+
 def material_from_law(law: Law, factors: dict, *, shear_ratio=None,
                       lateral_stiffness_ratio=None, lateral_ratio=None, floor_strain=None):
     """The meso material of ``law`` at one design point (``factors`` by name)."""
@@ -156,20 +162,18 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
                          "sweep cube?")
     base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
     die = base.loading.lateral == "die"
-    # in a die the plate imposes the same strain on every column (uniaxial strain), so
-    # the whole tow is the volume element and its pressure is the material's stress
-    materials = ("core", "pressure") if die else ("core",)
+    materials = MATERIAL_TARGETS[base.loading.lateral]
     if law.target not in materials:
         raise CheckError(
             f"the law was fitted to target {law.target!r}, a tow-level quantity; the meso "
             "model needs a material law: fit it with target "
-            + " or ".join(repr(m) for m in materials)
+            + " or ".join(repr(m) for m in sorted(materials))
             + " (multiscale-tow fit CUBE.nc --target core)")
-    if base.loading.lateral == "free" and base.tow.shape != "ellipse":
+    if not die and base.tow.shape != "ellipse":
         raise CheckError(f"tow.shape = {base.tow.shape!r} with free sides: the meso model "
                          "meshes the outline of an elliptical tow, or a rectangular one in "
                          "a die (loading.lateral = 'die')")
-    if base.loading.lateral == "die" and base.tow.shape != "rectangle":
+    if die and base.tow.shape != "rectangle":
         raise CheckError(f"loading.lateral = 'die' with tow.shape = {base.tow.shape!r}: the "
                          "meso model checks a tow in a die only when it is a rectangle "
                          "that fills the die (tow.shape = 'rectangle')")
