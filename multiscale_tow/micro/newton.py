@@ -171,6 +171,13 @@ class Factoriser:
             self._solver = None
         self._up = (up_rows, up_indptr)
         self._struct = None
+        done = self._numeric(upper)
+        return done if done is not None else inertia(self._shifted(mat, diag_shift))
+
+    def _numeric(self, upper):
+        """qdldl's numeric factorisation of ``upper`` (a new solver, or an update of the
+        kept symbolic analysis): ``(solver, negative pivots)``, or None (the solver
+        dropped) on a zero pivot, a non-finite pivot or a failed factorisation."""
         try:
             if self._solver is None:
                 self._solver = self._qdldl.Solver(upper, upper=True)
@@ -179,10 +186,10 @@ class Factoriser:
             d = self._solver.factors()[1]
         except Exception:              # zero pivot or a failed factorisation
             self._solver = None
-            return inertia(self._shifted(mat, diag_shift))
+            return None
         if not np.all(np.isfinite(d)) or np.any(d == 0):
             self._solver = None
-            return inertia(self._shifted(mat, diag_shift))
+            return None
         return self._solver, int(np.count_nonzero(d < 0))
 
     def _upper(self, T, diag_shift, symmetric):
@@ -215,21 +222,11 @@ class Factoriser:
         if diag_shift:
             data[dpos] += diag_shift
         upper = sp.csc_matrix((data, rows, indptr), shape=T.shape)
-        try:
-            if self._solver is None:
-                self._solver = self._qdldl.Solver(upper, upper=True)
-            else:
-                self._solver.update(upper, upper=True)
-            d = self._solver.factors()[1]
-        except Exception:              # zero pivot or a failed factorisation
-            self._solver = None
+        done = self._numeric(upper)
+        if done is None:
             self._struct = None
             return inertia(self._shifted(T.full(), diag_shift))
-        if not np.all(np.isfinite(d)) or np.any(d == 0):
-            self._solver = None
-            self._struct = None
-            return inertia(self._shifted(T.full(), diag_shift))
-        return self._solver, int(np.count_nonzero(d < 0))
+        return done
 
     @staticmethod
     def _shifted(mat, diag_shift):
