@@ -11,7 +11,7 @@ __all__ = ["main"]
 def _micro(args):
     from .micro.model import build_model
     from .micro.result import write_netcdf
-    from .micro.solve import solve
+    from .micro.solve import solve_parts
     from .scene import Scene
     scene = Scene.from_toml(args.scene) if args.scene else Scene.paper()
     if args.plots and "positions" not in scene.output.fields:
@@ -20,15 +20,20 @@ def _micro(args):
     print(f"micro: {model.n} filaments modelled ({model.full_count} in the full tow), "
           f"{scene.tow.symmetry} model, {scene.loading.increments} increments to "
           f"{100 * scene.loading.final_strain:g} % strain", file=sys.stderr)
-    ds = solve(scene, progress=not args.quiet and None, model=model)
-    path = write_netcdf(ds, args.output)
-    print(f"micro: {ds.attrs['status']}: {ds.attrs['message']} "
-          f"({ds.attrs['wall_time']:.2f} s, {int(ds.newton_iterations.sum())} Newton "
-          f"iterations); wrote {path}", file=sys.stderr)
-    if ds.attrs["first_unstable_strain"] == ds.attrs["first_unstable_strain"]:
+    # the parts, written without xarray: a plain run needs no Dataset (0.5 s of imports)
+    parts = solve_parts(scene, progress=not args.quiet and None, model=model)
+    path = write_netcdf(parts, args.output)
+    attrs = parts.attrs
+    print(f"micro: {attrs['status']}: {attrs['message']} "
+          f"({attrs['wall_time']:.2f} s, {int(parts.data['newton_iterations'][1].sum())} "
+          f"Newton iterations); wrote {path}", file=sys.stderr)
+    if attrs["first_unstable_strain"] == attrs["first_unstable_strain"]:
         print(f"micro: warning: the tangent is not positive definite from strain "
-              f"{ds.attrs['first_unstable_strain']:.4g}: an unstable equilibrium, the "
+              f"{attrs['first_unstable_strain']:.4g}: an unstable equilibrium, the "
               "result depends on the algorithm", file=sys.stderr)
+    if not (args.sensitivity or args.plots):
+        return 0 if attrs["status"] != "failed" else 1
+    ds = parts.to_dataset()
     if args.sensitivity:
         from .micro.solve import sensitivity
         spread, runs = sensitivity(scene, ds, model=model)

@@ -41,3 +41,19 @@ def test_unknown_attribute_is_an_attribute_error():
     import multiscale_tow
     with pytest.raises(AttributeError, match="no_such_name"):
         multiscale_tow.no_such_name
+
+
+def test_micro_command_writes_its_result_without_xarray(tmp_path):
+    # a plain `multiscale-tow micro` writes the parts with netCDF4: no xarray, pandas
+    # or dask in the process (xarray imports dask.array on building any Dataset)
+    scene = tmp_path / "s.toml"
+    from multiscale_tow.scene import Scene
+    scene.write_text(Scene.paper().replace({"tow.semi_axes": [0.1e-3, 0.05e-3],
+                                            "loading.increments": 2}).to_toml())
+    out = tmp_path / "r.nc"
+    code = ("from multiscale_tow.cli import main\n"
+            f"assert main(['micro', {str(scene)!r}, '-q', '-o', {str(out)!r}]) == 0")
+    assert [m for m in _loaded_after(code) if m != "scipy.spatial"] == []
+    import xarray as xr
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["status"] == "completed" and ds.force.sizes["strain"] == 3

@@ -1,18 +1,27 @@
-"""The micro result as a labelled ``xarray.Dataset`` with units, and its netCDF file."""
+"""The micro result as a labelled ``xarray.Dataset`` with units, and its netCDF file.
+
+The result is assembled as :class:`DatasetParts` (plain arrays and attributes, what
+``xarray.Dataset`` is built from) and becomes a Dataset only where one is asked for:
+``micro.solve`` returns the Dataset, while ``multiscale-tow micro`` writes the parts
+to netCDF directly. xarray with pandas, and the dask.array that xarray imports on
+building any Dataset where dask is installed, cost about 0.5 s of a one-scene process
+(``studies/bench_imports.py``); the file is the same (``tests/micro/test_result.py``).
+"""
 from __future__ import annotations
 
 import datetime as _dt
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["make_dataset", "write_netcdf", "VARIABLES"]
+__all__ = ["make_dataset", "make_parts", "DatasetParts", "write_netcdf", "VARIABLES"]
 
 #: name -> (units, long_name, dtype)
 VARIABLES = {
@@ -57,9 +66,43 @@ VARIABLES = {
 }
 
 
+@dataclass(frozen=True)
+class DatasetParts:
+    """A Dataset's contents before it is one.
+
+    ``data`` and ``coords`` map a name to ``(dims, values, attrs)``; ``attrs`` are the
+    global attributes. :meth:`to_dataset` builds the ``xarray.Dataset``;
+    :func:`write_netcdf` writes the same file from either.
+
+    >>> import numpy as np
+    >>> parts = DatasetParts({"force": ("strain", np.array([0.0, 2.0]), {"units": "N/m"})},
+    ...                      {"strain": ("strain", np.array([0.0, 0.1]), {"units": "1"})},
+    ...                      {"status": "completed"})
+    >>> float(parts.to_dataset().force.sel(strain=0.1))
+    2.0
+    """
+    data: dict[str, tuple]
+    coords: dict[str, tuple]
+    attrs: dict[str, Any]
+
+    def to_dataset(self) -> "xr.Dataset":
+        import xarray as xr
+        return xr.Dataset(self.data, coords=self.coords, attrs=self.attrs)
+
+
 def make_dataset(scene, model, strains, records, positions, *, status, message,
-                 rupture_strain, wall_time):
-    import xarray as xr     # here, not at the top: the solve itself needs no xarray
+                 rupture_strain, wall_time) -> "xr.Dataset":
+    """The micro result as an ``xarray.Dataset`` (see :func:`make_parts`)."""
+    return make_parts(scene, model, strains, records, positions, status=status,
+                      message=message, rupture_strain=rupture_strain,
+                      wall_time=wall_time).to_dataset()
+
+
+def make_parts(scene, model, strains, records, positions, *, status, message,
+               rupture_strain, wall_time) -> DatasetParts:
+    """The micro result's variables, coordinates and attributes: one value per
+    increment (``records``; None = not computed, NaN or the integer's flag), the
+    filament centres where ``positions`` is given."""
     from .. import __version__
     n = len(strains)
     data = {}
@@ -72,21 +115,21 @@ def make_dataset(scene, model, strains, records, positions, *, status, message,
         for i, rec in enumerate(records):
             if rec is not None:
                 arr[i] = rec[name]
-        data[name] = xr.Variable("strain", arr, {"units": units, "long_name": long_name})
+        data[name] = ("strain", arr, {"units": units, "long_name": long_name})
     coords = {"strain": ("strain", strains, {"units": "1", "long_name":
                          "transverse strain: thickness reduction / initial thickness"})}
     if positions is not None:
         coords["filament"] = ("filament", np.arange(model.n), {"long_name": "filament index"})
-        data["x"] = xr.Variable(("strain", "filament"), positions[:, :, 0],
-                                {"units": "m", "long_name": "filament centre x"})
-        data["y"] = xr.Variable(("strain", "filament"), positions[:, :, 1],
-                                {"units": "m", "long_name": "filament centre y"})
-        data["x_reference"] = xr.Variable("filament", model.X[:, 0],
-                                          {"units": "m", "long_name": "reference centre x"})
-        data["y_reference"] = xr.Variable("filament", model.X[:, 1],
-                                          {"units": "m", "long_name": "reference centre y"})
-    stable = data["stable"].values
-    done = data["converged"].values == 1
+        data["x"] = (("strain", "filament"), positions[:, :, 0],
+                     {"units": "m", "long_name": "filament centre x"})
+        data["y"] = (("strain", "filament"), positions[:, :, 1],
+                     {"units": "m", "long_name": "filament centre y"})
+        data["x_reference"] = ("filament", model.X[:, 0],
+                               {"units": "m", "long_name": "reference centre x"})
+        data["y_reference"] = ("filament", model.X[:, 1],
+                               {"units": "m", "long_name": "reference centre y"})
+    stable = data["stable"][1]
+    done = data["converged"][1] == 1
     first_unstable = strains[done & (stable == 0)]
     attrs = {
         "title": "multiscale_tow micro solve: transverse compression of a tow",
@@ -103,28 +146,37 @@ def make_dataset(scene, model, strains, records, positions, *, status, message,
         "symmetry": scene.tow.symmetry,
         "contact_stiffness": float(model.k),
         "contact_stiffness_units": "N/m per m of approach",
-        "initial_thickness": float(strains.size and _first(data["thickness"].values)),
-        "initial_width": float(_first(data["width"].values)),
+        "initial_thickness": float(strains.size and _first(data["thickness"][1])),
+        "initial_width": float(_first(data["width"][1])),
         "coating_rupture_strain": float(rupture_strain),
         "first_unstable_strain": float(first_unstable[0]) if first_unstable.size else np.nan,
         "wall_time": float(wall_time),
         "wall_time_units": "s",
     }
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    return DatasetParts(data, coords, attrs)
 
 
 def _first(arr):
     return arr[0] if arr.size else np.nan
 
 
-def write_netcdf(ds: xr.Dataset, path) -> Path:
-    """Write atomically: a temporary file in the same folder, renamed when complete."""
+def write_netcdf(ds: "xr.Dataset | DatasetParts", path) -> Path:
+    """Write atomically: a temporary file in the same folder, renamed when complete.
+
+    An ``xarray.Dataset`` is written by xarray; :class:`DatasetParts` by netCDF4
+    directly, in xarray's layout (a float variable's ``_FillValue`` is NaN, integers
+    have none), so that ``xarray.open_dataset`` reads back the Dataset
+    ``parts.to_dataset()`` would have been.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".nc.part", dir=path.parent)
     os.close(fd)
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        if isinstance(ds, DatasetParts):
+            _write_parts(ds, tmp)
+        else:
+            ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)      # mkstemp makes it private; a result is not
@@ -133,3 +185,26 @@ def write_netcdf(ds: xr.Dataset, path) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def _write_parts(parts: DatasetParts, path) -> None:
+    import netCDF4
+    variables = {**parts.coords, **parts.data}
+    sizes = {}
+    for name, (dims, values, _) in variables.items():
+        dims = (dims,) if isinstance(dims, str) else tuple(dims)
+        for dim, size in zip(dims, np.shape(values)):
+            if sizes.setdefault(dim, size) != size:
+                raise ValueError(f"{name}: dimension {dim} has size {size}, "
+                                 f"elsewhere {sizes[dim]}")
+    with netCDF4.Dataset(path, "w", format="NETCDF4") as nc:
+        for dim, size in sizes.items():
+            nc.createDimension(dim, size)
+        for name, (dims, values, attrs) in variables.items():
+            dims = (dims,) if isinstance(dims, str) else tuple(dims)
+            values = np.asarray(values)
+            fill = np.nan if values.dtype.kind == "f" else None
+            var = nc.createVariable(name, values.dtype, dims, fill_value=fill)
+            var.setncatts(attrs)
+            var[...] = values
+        nc.setncatts(parts.attrs)

@@ -22,9 +22,9 @@ from ..scene import Scene
 from .model import Model, build_model
 from .newton import NewtonOptions, newton
 from .problem import PlateProblem
-from .result import make_dataset
+from .result import DatasetParts, make_parts
 
-__all__ = ["solve", "sensitivity"]
+__all__ = ["solve", "solve_parts", "sensitivity"]
 
 
 def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = None):
@@ -36,6 +36,13 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
     times. A run that cannot go on stops with ``ds.attrs["status"]`` saying why
     and keeps every increment it computed (the rest are NaN, ``converged = 0``).
     """
+    return solve_parts(scene, progress=progress, model=model).to_dataset()
+
+
+def solve_parts(scene: Scene, *, progress: bool | None = None,
+                model: Model | None = None) -> DatasetParts:
+    """:func:`solve`, with the result as :class:`~.result.DatasetParts` (plain arrays:
+    ``micro.result.write_netcdf`` writes them without importing xarray)."""
     t0 = time.perf_counter()
     model = model or build_model(scene)
     prob = PlateProblem(model)
@@ -91,6 +98,18 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
             prob.apply_prescribed(u)
             rep = newton(prob, u, opts)
             iters += rep.iterations
+            if (rep.converged and opts.method == "newton" and rep.negative_eigenvalues > 0
+                    and _switch_method(prob, opts, tried)):
+                # Newton's method converged to an unstable equilibrium (a saddle of the
+                # energy). A quasi-static path passes only through stable ones: energy
+                # descent from the last stable state finds the minimum the packing
+                # settles in at this load (Newton's path would go on from the saddle
+                # along a branch the tow cannot follow). Recorded like a stall.
+                u[:] = u_saved
+                prob.restore(saved)
+                opts = _other_method(scene, opts, tried, n, switched, methods)
+                cut, step = 0, target - t_done
+                continue
             if rep.converged:
                 broken = _rupture(scene, model, prob, u)
                 if broken is not None and np.isnan(rupture_strain):
@@ -131,14 +150,7 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
                 # Descent can stall too (a near-free filament on a belt rod at its kink:
                 # the energy is flat, the residual stays just above the tolerance), where
                 # Newton's method, driving the residual, then solves the increment
-                other = "minimise" if opts.method == "newton" else "newton"
-                iters_other = scene.solver.max_iterations
-                if other == "minimise":
-                    iters_other = max(DESCENT_ITERATIONS, 16 * iters_other)
-                opts = replace(opts, method=other, max_iterations=iters_other)
-                tried.add(other)
-                switched.append(n)
-                methods.append(f"{n}:{other}")
+                opts = _other_method(scene, opts, tried, n, switched, methods)
                 cut, step = 0, target - t_done
                 continue
             if cut > scene.solver.max_cutbacks or n == 0:
@@ -177,9 +189,9 @@ def solve(scene: Scene, *, progress: bool | None = None, model: Model | None = N
         bar.close()
     if status == "failed":
         warnings.warn(f"micro solve failed: {message}", RuntimeWarning, stacklevel=2)
-    ds = make_dataset(scene, model, strains, records, positions,
-                      status=status, message=message, rupture_strain=rupture_strain,
-                      wall_time=time.perf_counter() - t0)
+    ds = make_parts(scene, model, strains, records, positions,
+                    status=status, message=message, rupture_strain=rupture_strain,
+                    wall_time=time.perf_counter() - t0)
     kind = getattr(getattr(prob, "factoriser", None), "kind", "superlu")
     ds.attrs["linear_solver"] = ("qdldl" if fallbacks or kind in ("auto", "qdldl")
                                  else "superlu")
@@ -356,6 +368,19 @@ def _switch_method(prob, opts, tried=()):
     other = "minimise" if opts.method == "newton" else "newton"
     return (_disordered(prob.model.scene) and other not in tried
             and prob.friction is None and prob.plate_friction is None)
+
+
+def _other_method(scene, opts, tried, n, switched, methods):
+    """The options with the other method (descent gets ``DESCENT_ITERATIONS``), the
+    switch at increment ``n`` recorded in ``tried``, ``switched`` and ``methods``."""
+    other = "minimise" if opts.method == "newton" else "newton"
+    iters_other = scene.solver.max_iterations
+    if other == "minimise":
+        iters_other = max(DESCENT_ITERATIONS, 16 * iters_other)
+    tried.add(other)
+    switched.append(n)
+    methods.append(f"{n}:{other}")
+    return replace(opts, method=other, max_iterations=iters_other)
 
 
 def _disordered(scene):
