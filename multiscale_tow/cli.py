@@ -20,7 +20,8 @@ def _micro(args):
     print(f"micro: {model.n} filaments modelled ({model.full_count} in the full tow), "
           f"{scene.tow.symmetry} model, {scene.loading.increments} increments to "
           f"{100 * scene.loading.final_strain:g} % strain", file=sys.stderr)
-    # the parts, written without xarray: a plain run needs no Dataset (0.5 s of imports)
+    # the parts, written without xarray: a plain run needs no Dataset (xarray, pandas
+    # and dask: 0.57 s of the paper quarter's 1.49 s process)
     parts = solve_parts(scene, progress=not args.quiet and None, model=model)
     path = write_netcdf(parts, args.output)
     attrs = parts.attrs

@@ -4,8 +4,10 @@ The result is assembled as :class:`DatasetParts` (plain arrays and attributes, w
 ``xarray.Dataset`` is built from) and becomes a Dataset only where one is asked for:
 ``micro.solve`` returns the Dataset, while ``multiscale-tow micro`` writes the parts
 to netCDF directly. xarray with pandas, and the dask.array that xarray imports on
-building any Dataset where dask is installed, cost about 0.5 s of a one-scene process
-(``studies/bench_imports.py``); the file is the same (``tests/micro/test_result.py``).
+building any Dataset where dask is installed, and ``distributed`` that it imports on
+opening a file for writing: without them the paper quarter's CLI process took 0.92 s
+instead of 1.49 s (``studies/bench_imports.py``). The file is the same
+(``tests/micro/test_result.py``).
 """
 from __future__ import annotations
 
