@@ -232,3 +232,26 @@ def test_a_dense_wavy_packing_is_diagnosed_before_it_is_solved():
     b = model.bonded
     g0 = model.wavy.rest_gap(np.linalg.norm(b.sj * model.X[b.j] - model.X[b.i], axis=1))
     assert g0.min() >= 0.3 * H * (1 - 1e-6)
+
+
+def test_a_free_random_tow_completes_a_30_percent_compaction():
+    # issue 13: Vf 0.5 -> 0.7 needs ~30 % thickness reduction; a free (no die) full
+    # random tow of 250 filaments with the default design's physics gets there, every
+    # increment converged (studies/large_compaction.py runs 28 such cases)
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "studies" / "large_compaction.py"
+    spec = importlib.util.spec_from_file_location("large_compaction", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    scene = mod.scene(250, 0.5, 2)
+    assert scene.loading.lateral != "die" and scene.loading.final_strain == 0.3
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ds = solve(scene)
+    assert ds.attrs["status"] == "completed"
+    assert (ds.converged.values == 1).all()
+    assert ds.volume_fraction.values[-1] > 0.7 > ds.volume_fraction.values[0] + 0.15
+    f = ds.force.values
+    assert f[-1] > 10 * f[5] > 0                       # it stiffens as it compacts
