@@ -191,20 +191,19 @@ def write_netcdf(ds: "xr.Dataset | DatasetParts", path) -> Path:
 
 def _write_parts(parts: DatasetParts, path) -> None:
     import netCDF4
-    variables = {**parts.coords, **parts.data}
+    variables = [(name, (dims,) if isinstance(dims, str) else tuple(dims),
+                  np.asarray(values), attrs)
+                 for name, (dims, values, attrs) in {**parts.coords, **parts.data}.items()]
     sizes = {}
-    for name, (dims, values, _) in variables.items():
-        dims = (dims,) if isinstance(dims, str) else tuple(dims)
-        for dim, size in zip(dims, np.shape(values)):
+    for name, dims, values, _ in variables:
+        for dim, size in zip(dims, values.shape):
             if sizes.setdefault(dim, size) != size:
                 raise ValueError(f"{name}: dimension {dim} has size {size}, "
                                  f"elsewhere {sizes[dim]}")
     with netCDF4.Dataset(path, "w", format="NETCDF4") as nc:
         for dim, size in sizes.items():
             nc.createDimension(dim, size)
-        for name, (dims, values, attrs) in variables.items():
-            dims = (dims,) if isinstance(dims, str) else tuple(dims)
-            values = np.asarray(values)
+        for name, dims, values, attrs in variables:
             fill = np.nan if values.dtype.kind == "f" else None
             var = nc.createVariable(name, values.dtype, dims, fill_value=fill)
             var.setncatts(attrs)
