@@ -424,6 +424,10 @@ def describe_check(ds, path=""):
              f"mean relative L2 force error: "
              f"{_pct(_finite(a.get('mean_relative_l2_force_error')))}; max width error: "
              f"{_pct(_finite(a.get('max_width_error')))}"]
+    sem = _finite(a.get("max_micro_standard_error"))
+    if sem is not None:
+        lines.append(f"standard error of the replicate-mean micro force: {_pct(sem)} of "
+                     "its peak (the reference's noise)")
     try:
         lines.append(summary_table(ds))
     except (KeyError, AttributeError, ValueError):

@@ -272,6 +272,17 @@ def _fit_or_reuse(cube, path, key, target):
     return law, True
 
 
+def _noise_text(chk):
+    """The check's reference noise in words ("" without replicates)."""
+    sem = chk.attrs.get("max_micro_standard_error", np.nan)
+    if not np.isfinite(sem):
+        return ""
+    n = int(chk.replicates.values.min()) if "replicates" in chk else 0
+    return (f" The held-out micro forces are means of {n} packing replicates whose "
+            f"standard error reaches {100 * sem:.2f} % of the peak force (replicate std "
+            "/ √N): an error of about that size is the reference's noise, not the law's")
+
+
 def _report(outdir, cube, law, at, times, material, chk):
     from .meso.check import summary_table
     cv = law.cross_validation
@@ -353,7 +364,7 @@ force, at points no fit saw, against the micro force:
 **max relative force error {100 * chk.attrs['max_relative_force_error']:.2f} %** over
 {chk.attrs['points_checked']} held-out points (goal ≤ 10 %), mean relative L2 error
 {100 * chk.attrs['mean_relative_l2_force_error']:.2f} %, max width error
-{100 * chk.attrs['max_width_error']:.2f} %.
+{100 * chk.attrs['max_width_error']:.2f} %.{_noise_text(chk)}
 
 ```
 {summary_table(chk)}

@@ -84,11 +84,14 @@ class Solver:
     tolerance: float = 1e-5                  #: max free residual / largest force
     max_iterations: int = 25                 #: Newton iterations before a cut-back
     max_cutbacks: int = 8                    #: halvings of an increment before giving up
-    predictor: str = "secant"                #: secant | constant
+    predictor: str = "secant"                #: secant | constant | tangent
     method: str = "newton"                   #: newton (nearest equilibrium) | minimise (energy descent)
     linear_solver: str = "auto"              #: auto (qdldl if installed) | qdldl | superlu
     line_search: bool = True                 #: energy back-tracking
     stability: bool = True                   #: inertia of the tangent at each increment
+    descent: str = "shifted"                 #: minimise on an indefinite tangent: shifted | projected
+    snap_refinement: int = 0                 #: halvings of a step that snaps through (0: off)
+    snap_tolerance: float = 0.02             #: dissipated / plate work that marks a snap-through
 
 
 @dataclass(frozen=True)
@@ -106,8 +109,9 @@ _CHOICES = {
     ("contact", "law"): ("linear", "johnson", "wavy"),
     ("coating", "on_rupture"): ("stop", "break"),
     ("loading", "lateral"): ("free", "die"),
-    ("solver", "predictor"): ("secant", "constant"),
+    ("solver", "predictor"): ("secant", "constant", "tangent"),
     ("solver", "method"): ("newton", "minimise"),
+    ("solver", "descent"): ("shifted", "projected"),
     ("solver", "linear_solver"): ("auto", "qdldl", "superlu"),
 }
 _OUTPUT_FIELDS = ("force", "coating", "positions")
@@ -137,6 +141,8 @@ _RANGES = {
     ("solver", "tolerance"): (0.0, 1e-2, False),
     ("solver", "max_iterations"): (1, 10000, True),
     ("solver", "max_cutbacks"): (0, 60, True),
+    ("solver", "snap_refinement"): (0, 20, True),
+    ("solver", "snap_tolerance"): (0.0, 1.0, False),
 }
 
 

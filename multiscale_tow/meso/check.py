@@ -206,6 +206,12 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     l2 = np.sqrt(np.nansum(dF ** 2, axis=1) / np.nansum(F_mi ** 2, axis=1))
     w_err = np.nanmax(np.abs(W_me - W_mi), axis=1) / W_mi[:, 0]
     max_err[~(conv == 1).all(axis=1)] = np.nan      # a failed meso run has no error
+    # the noise of the reference: the standard error of a replicate mean (std / √N),
+    # at its largest over the strains, relative to the peak force (NaN: one replicate)
+    n_rep = np.array([len(rows) for rows, _ in chosen], dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sem = np.nanmax(F_sd / np.sqrt(n_rep)[:, None], axis=1) / peak
+    sem[n_rep < 2] = np.nan
     pc = {"point": ("point", np.arange(n))}
     for j, name in enumerate(names):
         pc[name] = ("point", np.array([f[name] for _, f in chosen]))
@@ -227,6 +233,10 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
                                      "max |F_meso - F_micro| / max F_micro"}),
         "relative_l2_force_error": ("point", l2, {"units": "1", "long_name":
                                     "||F_meso - F_micro||_2 / ||F_micro||_2"}),
+        "micro_standard_error": ("point", sem, {"units": "1", "long_name":
+                                 "max over the strains of the standard error of the "
+                                 "replicate-mean micro force (std / sqrt(replicates)), "
+                                 "relative to its peak: the noise of the reference"}),
         "width_error": ("point", w_err, {"units": "1", "long_name":
                         "max |W_meso - W_micro| / W_micro(0)"}),
         "meso_wall_time": ("point", wall, {"units": "s", "long_name": "meso solve time"}),
@@ -246,6 +256,8 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "max_relative_force_error": float(np.max(max_err)) if failed == 0 else np.nan,
         "mean_relative_l2_force_error": float(np.nanmean(l2)),
         "max_width_error": float(np.nanmax(w_err)),
+        "max_micro_standard_error": (float(np.nanmax(sem)) if np.isfinite(sem).any()
+                                     else np.nan),
         "points": str(points), "points_checked": n, "meso_failed": failed,
         "law_model": law.model, "law_target": law.target,
         "cells_per_thickness": cells_per_thickness,

@@ -18,6 +18,10 @@ import math
 import numpy as np
 from scipy.special import lambertw
 
+#: 8-point Gauss-Legendre nodes and weights on [-1, 1] (computed once: leggauss builds
+#: and diagonalises a companion matrix, 0.3 ms a call)
+_GAUSS8 = np.polynomial.legendre.leggauss(8)
+
 __all__ = ["linear_contact", "JohnsonContact", "WavyContact", "coating_rod"]
 
 
@@ -291,7 +295,7 @@ class WavyContact:
             return out
         gg, r0, ks = g[hit], g0[hit], k_sep[hit]
         lo = np.clip(gg, r0 - w, r0 + w)
-        xi, wt = np.polynomial.legendre.leggauss(8)
+        xi, wt = _GAUSS8
         total = np.zeros(gg.shape)
         for p, q in ((np.maximum(lo, r0), r0 + w), (lo, np.maximum(lo, r0))):
             half = 0.5 * (q - p)

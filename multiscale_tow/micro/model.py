@@ -216,7 +216,8 @@ class Model:
             blocks.append((dofs, grad, hess))
         return total, blocks
 
-    def sym_terms(self, x, pairs, rods, tangent=True, energy=True, bonded_first=False):
+    def sym_terms(self, x, pairs, rods, tangent=True, energy=True, bonded_first=False,
+                  projected=False):
         """The frictionless interactions, per kind: ``(elements, f (E, 2), k3)``.
 
         ``f = w φ' t`` is dE/dr (r = s_j x_j − x_i) and ``k3 = (kxx, kxy, kyy)`` (three
@@ -225,7 +226,12 @@ class Model:
         ``s = (−1, −1, s_jx, s_jy)``. Returns (energy or None, list of sets): pairs,
         coating rods, the stick springs of bonded pairs, in that order.
         ``bonded_first``: ``pairs`` starts with ``self.bonded`` (the solver's lists),
-        whose separation vectors the stick springs then reuse.
+        whose separation vectors the stick springs then reuse. ``projected``: each
+        element's stiffness projected on the positive semidefinite cone (its two
+        eigenvalues, w φ'' along the pair and w φ'/s across it, clipped at 0: the
+        across term of a compressed pair is what makes the tangent indefinite), a
+        descent direction for energy minimisation that is the exact Hessian wherever
+        no element is compressed or softening.
         """
         total = 0.0 if energy else None
         sets = []
@@ -245,6 +251,8 @@ class Model:
             if tangent:
                 # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
                 a, b = w * ddphi, w * dphi / safe
+                if projected:
+                    a, b = np.maximum(a, 0.0), np.maximum(b, 0.0)
                 c = a - b
                 cx = c * tx
                 k3 = (cx * tx + b, cx * ty, c * ty * ty + b)

@@ -78,6 +78,8 @@ class NewtonOptions:
     method: str = "newton"         # newton: equilibrium path | minimise: energy descent
     linear_solver: str = "auto"    # auto | qdldl | superlu
     nonmonotone: int = 5           # full steps are accepted against the worst of this many merits
+    energy_floor: float = -np.inf  # minimise: stop ("snapped") once the energy falls below
+    projected: bool = False        # minimise: step with the projected tangent where indefinite
 
 
 @dataclass
@@ -88,6 +90,7 @@ class StepReport:
     message: str = ""
     negative_eigenvalues: int = -1   # −1: not computed
     energy: float = np.nan
+    snapped: bool = False            # minimise: the energy fell below ``energy_floor``
 
 
 def _factor(mat):
@@ -215,13 +218,17 @@ class Factoriser:
             # the diagonal's place among the kept slots
             pos = np.full(p.nnz, -1, dtype=np.int64)
             pos[sel] = np.arange(len(sel))
-            st = self._struct = (p, mask, sel, p.row[sel], indptr, pos[p.diag_slot])
+            # one matrix object per structure, its values replaced for each tangent
+            # (building a csc_matrix validates its arrays: 0.2 ms, a tenth of a small
+            # tow's iteration)
+            upper = sp.csc_matrix((T.data[sel], p.row[sel], indptr), shape=T.shape)
+            st = self._struct = (p, mask, sel, upper, pos[p.diag_slot])
             self._solver = None
-        _, _, sel, rows, indptr, dpos = st
+        _, _, sel, upper, dpos = st
         data = T.data[sel]
         if diag_shift:
             data[dpos] += diag_shift
-        upper = sp.csc_matrix((data, rows, indptr), shape=T.shape)
+        upper.data = data
         done = self._numeric(upper)
         if done is None:
             self._struct = None
@@ -254,6 +261,9 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         # the upper triangle is all the LDLᵀ needs (SuperLU gets the whole matrix)
         def evaluate(v, energy=True):
             return problem.evaluate(v, energy=energy, upper=True)
+    project = getattr(problem, "projected_tangent", None) if symmetric else None
+    if not getattr(problem, "symmetric", False):
+        project = None
     energy, g, K = evaluate(u, energy=need_energy)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
@@ -279,10 +289,22 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
             return report
         if not free.any():
             return StepReport(True, it - 1, res)
+        if need_energy and energy < opts.energy_floor:
+            # below the energy that a stable path can reach at this load: the start's
+            # minimum has vanished and the packing snaps through (the caller refines)
+            return StepReport(False, it, res, "snap-through (energy below the stable "
+                              "path's)", energy=energy, snapped=True)
+        projected = False
         for _ in range(30):
             lu, nneg = factor(K, shift * k, symmetric)
             if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
                 break
+            if need_energy and opts.projected and not projected and project is not None:
+                # indefinite: the element-wise positive part of the tangent gives a
+                # Newton-like descent step, where a shift large enough to make the
+                # whole tangent definite damps the soft modes to a crawl
+                K, projected = project(u), True
+                continue
             shift = max(shift * 10, 1e-8)
         else:
             return StepReport(False, it, res, "the tangent could not be factorised "

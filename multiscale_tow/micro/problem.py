@@ -257,20 +257,30 @@ class PlateProblem:
     def _evaluate_symmetric(self, u, energy):
         """The frictionless evaluation: gradient and upper triangle of the tangent
         straight from the three components of each element's 2 × 2 stiffness."""
+        e, sets, T = self._sym_tangent(u, energy)
+        return e, self._sym_gradient(sets), T
+
+    def projected_tangent(self, u):
+        """The tangent at ``u`` with each element's stiffness projected on the positive
+        semidefinite cone (``Model.sym_terms(projected=True)``), as an
+        :class:`UpperTangent` in the pattern of :meth:`evaluate` (``upper=True``):
+        energy descent's step where the tangent is indefinite."""
+        return self._sym_tangent(u, False, projected=True)[2]
+
+    def _sym_tangent(self, u, energy, projected=False):
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
         e, sets = self.model.sym_terms(x, pairs, self.rods, energy=energy,
-                                       bonded_first=True)
+                                       bonded_first=True, projected=projected)
         key = getattr(self, "_sym_key", (None, None))
         if key[0] is not pairs or key[1] is not self.rods:
             self._sym_pattern = _UpperPattern(self.model, [el for el, _, _ in sets])
             self._sym_key = (pairs, self.rods)
         pattern = self._sym_pattern
         self.ordering = pattern.perm
-        g = self._sym_gradient(sets)
         T = pattern.tangent([k3 for _, _, k3 in sets], self.free, self.stiffness_scale)
         T.near = lambda: pattern.near_slots(self.model, pairs, x.copy())
-        return e, g, T
+        return e, sets, T
 
     def _sym_gradient(self, sets):
         """The gradient exactly as ``Model.gradient`` sums it (same terms, same order)."""

@@ -65,6 +65,12 @@ VARIABLES = {
                           "full tow", np.int32),
     "friction_dissipation": ("J/m", "energy dissipated by friction up to the increment, "
                              "per metre of tow length, full tow", float),
+    "snap_throughs": ("1", "sub-steps of the increment in which the packing snapped through "
+                      "(plate work minus stored energy above solver.snap_tolerance of the "
+                      "work; counted on frictionless disordered packings)", np.int32),
+    "snap_dissipation": ("J/m", "energy released by snap-throughs up to the increment (plate "
+                         "work minus the stored energy), per metre of tow length, full tow",
+                         float),
 }
 
 

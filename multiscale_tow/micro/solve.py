@@ -51,7 +51,8 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                          line_search=scene.solver.line_search,
                          stability=scene.solver.stability,
                          method=scene.solver.method,
-                         linear_solver=scene.solver.linear_solver)
+                         linear_solver=scene.solver.linear_solver,
+                         projected=scene.solver.descent == "projected")
     linear_solver = opts.linear_solver
     n_inc = scene.loading.increments
     strains = np.linspace(0.0, scene.loading.final_strain, n_inc + 1)
@@ -69,9 +70,23 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
     bar = _progress(n_inc, progress)
     u_prev, t_prev = None, None
     disordered = _disordered(scene)
+    # snap-throughs: a step in which the plate's work exceeds the stored energy gained
+    # (by more than solver.snap_tolerance of the work) crossed a fold, where the start's
+    # minimum vanished. The branch the packing lands on then depends on where in the step
+    # the fold was: such a step is halved (solver.snap_refinement times at most), so the
+    # jump starts within a fixed strain of the fold whatever the increment count
+    # (counted on every frictionless disordered packing: one gradient per sub-step)
+    snap_tol = scene.solver.snap_tolerance
+    count_snaps = disordered and prob.friction is None and prob.plate_friction is None
+    snap_step = (scene.loading.final_strain / n_inc / 2 ** scene.solver.snap_refinement
+                 if scene.solver.snap_refinement > 0 and count_snaps else np.inf)
+    state_done = None        # (energy, force, thickness) of the last converged state
+    state_before = None      # ... and the one before it, if no snap lies between them
+    snap_energy = 0.0
     t_done = 0.0
     for n, target in enumerate(strains):
         sub, cut = 0, 0
+        snaps = 0
         tried = {opts.method}   # the methods that this increment has failed with
         step = target - t_done
         iters = 0
@@ -80,7 +95,19 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
             t_try = min(t_done + step, target) if n else 0.0
             saved, u_saved = prob.save(), u.copy()
             prob.set_strain(t_try)
-            if u_prev is not None and scene.solver.predictor == "secant" and t_done > t_prev:
+            if scene.solver.predictor == "tangent" and n:
+                # the first-order continuation of the last minimum (the tangent's response
+                # to the plate's motion): descent from there stays on that minimum's
+                # branch while it exists, where from the plate's jump alone (constant
+                # predictor) it can fall into a neighbouring one
+                u_start = u.copy()
+                prob.apply_prescribed(u)
+                trial = _tangent_start(prob, u_start, u, opts)
+                if trial is not None:
+                    prob.apply_prescribed(trial)
+                    if prob.energy(trial) <= prob.energy(u):
+                        u[:] = trial
+            elif u_prev is not None and scene.solver.predictor == "secant" and t_done > t_prev:
                 step_u = (u - u_prev) * ((t_try - t_done) / (t_done - t_prev))
                 if disordered:
                     # a rearranging packing moves erratically: the extrapolation can push
@@ -96,8 +123,20 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                 else:
                     u += step_u
             prob.apply_prescribed(u)
-            rep = newton(prob, u, opts)
+            refine = state_done is not None and t_try - t_done > snap_step * (1 + 1e-9)
+            run_opts = opts
+            if refine and opts.method == "minimise":
+                # stop the descent as soon as it falls below the stable path's energy
+                run_opts = replace(opts, energy_floor=_energy_floor(
+                    model, prob, state_done, snap_tol, state_before))
+            rep = newton(prob, u, run_opts)
             iters += rep.iterations
+            if rep.snapped or (rep.converged and refine and _snapped(
+                    model, prob, u, state_done, snap_tol, state_before)):
+                u[:] = u_saved
+                prob.restore(saved)
+                step = (t_try - t_done) / 2
+                continue
             if (rep.converged and opts.method == "newton" and rep.negative_eigenvalues > 0
                     and _switch_method(prob, opts, tried)):
                 # Newton's method converged to an unstable equilibrium (a saddle of the
@@ -120,6 +159,16 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                     u[:] = u_saved
                     prob.restore(saved[:2] + (prob.rods,) + saved[3:])
                     continue  # re-solve the same step without the broken rods
+                if count_snaps:
+                    state = _plate_state(model, prob, u)
+                    before = state_done
+                    if state_done is not None:
+                        released = _released(state_done, state, state_before)
+                        if released > snap_tol * _work(state_done, state, state_before):
+                            snaps += 1
+                            snap_energy += released
+                            before = None            # a jump: no smooth curve through it
+                    state_before, state_done = before, state
                 u_prev, t_prev, t_done = u_saved, t_done, t_try
                 if prob.friction is not None:
                     x_now = u.reshape(-1, 2)
@@ -174,6 +223,8 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
             status, message = failed
             break
         records[n] = _record(model, prob, u, rep, iters, sub, cut, converged=True)
+        records[n]["snap_throughs"] = snaps
+        records[n]["snap_dissipation"] = snap_energy
         if opts.linear_solver != linear_solver:
             # SuperLU took over that increment only: the next goes back to the LDLᵀ
             opts = replace(opts, linear_solver=linear_solver)
@@ -202,6 +253,89 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
     ds.attrs["method_switches"] = ",".join(methods)     # e.g. "1:minimise,24:newton"
     ds.attrs["method_used"] = opts.method
     return ds
+
+
+def _tangent_start(prob, u0, u1, opts):
+    """``u1`` (``u0`` with the plate's new position prescribed) plus the free dofs'
+    linearised response, ``K_ff du = −K_fp (u1 − u0)``, with ``K`` at ``u0`` (the
+    coupling by a directional difference of the gradient). None where the tangent is
+    not positive definite (no continuation to follow) or there is nothing to move."""
+    free = prob.free
+    dp = u1 - u0
+    if not free.any() or not np.any(dp):
+        return None
+    symmetric = getattr(prob, "symmetric", True)
+    _, _, K = prob.evaluate(u0, energy=False, upper=symmetric)
+    eps = 1e-3
+    b = (prob.gradient(u0 + eps * dp) - prob.gradient(u0)) / eps
+    factor = getattr(prob, "factoriser", None)
+    if factor is None:
+        return None
+    lu, nneg = factor(K, opts.stability_shift * prob.stiffness_scale, symmetric)
+    if lu is None or nneg != 0:
+        return None
+    perm = prob.ordering
+    du = np.zeros_like(u0)
+    du[perm] = lu.solve(-np.where(free, b, 0.0)[perm])
+    du[~free] = 0.0
+    return u1 + du if np.all(np.isfinite(du)) else None
+
+
+def _plate_state(model, prob, u):
+    """(stored energy [J/m], plate force [N/m], thickness [m]) of the full tow at ``u``."""
+    x = u.reshape(-1, 2)
+    energy, blocks = model.element_terms(x, prob.pairs(x), prob.rods, tangent=False)
+    g = model.gradient(blocks).reshape(-1, 2)
+    share = 4.0 if model.quarter else 1.0
+    force = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
+    return share * energy, force, _thickness(model, prob)
+
+
+def _thickness(model, prob):
+    return 2 * prob.top if model.quarter else prob.top - prob.bottom
+
+
+def _work(s0, s1, before=None):
+    """The plates' work [J/m] from state s0 to s1: the integral of the plate force
+    over the approach, of the parabola through ``before``, s0 and s1 (error O(h⁴):
+    a compacting tow's force can double over a 1 % step, where the trapezoidal rule's
+    O(h³) error reads as a few per cent of dissipation), or trapezoidal without
+    ``before``."""
+    h1 = s0[2] - s1[2]
+    if before is None or not before[2] > s0[2]:
+        return 0.5 * (s0[1] + s1[1]) * h1
+    h0 = before[2] - s0[2]
+    return h1 * (-before[1] * h1 * h1 / (6 * h0 * (h0 + h1))
+                 + s0[1] * (3 * h0 + h1) / (6 * h0)
+                 + s1[1] * (3 * h0 + 2 * h1) / (6 * (h0 + h1)))
+
+
+def _released(s0, s1, before=None):
+    """Plate work minus the stored energy gained [J/m]: what a step dissipated."""
+    return _work(s0, s1, before) - (s1[0] - s0[0])
+
+
+def _snapped(model, prob, u, s0, tol, before=None):
+    """True when the converged step from state ``s0`` released more than ``tol`` of
+    the plate work (or any energy while the plate does next to none)."""
+    s1 = _plate_state(model, prob, u)
+    return (_released(s0, s1, before)
+            > tol * max(abs(_work(s0, s1, before)), 1e-9 * abs(s1[0])))
+
+
+def _energy_floor(model, prob, s0, tol, before=None):
+    """The lowest energy [model units] a stable path from state ``s0`` reaches at the
+    current plate position, less ``tol`` of the work: the start's energy plus its force
+    times the approach, plus half the secant stiffness of the plate force from
+    ``before`` to ``s0`` (if it rose: a compacting tow stiffens) times the approach
+    squared over 2."""
+    share = 4.0 if model.quarter else 1.0
+    gap = s0[2] - _thickness(model, prob)
+    stiffness = 0.0
+    if before is not None and before[2] > s0[2]:
+        stiffness = max((s0[1] - before[1]) / (before[2] - s0[2]), 0.0)
+    work = s0[1] * gap + 0.25 * stiffness * gap * gap
+    return (s0[0] + work - tol * max(abs(work), 1e-9 * abs(s0[0]))) / share
 
 
 def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
@@ -287,6 +421,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
             # the tangent of a slipping contact is not symmetric: no inertia to count
             rec["stable"] = rec["negative_eigenvalues"] = -1
     rec["symmetry_deviation"] = _asymmetry(model, x)
+    rec["snap_throughs"], rec["snap_dissipation"] = 0, 0.0    # set by the caller
     return rec
 
 

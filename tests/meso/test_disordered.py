@@ -63,6 +63,11 @@ def test_the_check_of_a_replicate_cube_compares_the_replicate_mean(tmp_path):
         np.testing.assert_allclose(ds.force_micro.values[k], mean, rtol=1e-12)
         sd = cube.force.sel(coating_thickness=h).std("replicate", ddof=1).values
         np.testing.assert_allclose(ds.force_micro_std.values[k], sd, rtol=1e-9, atol=1e-12)
+        # the reference's noise: the standard error of that mean, relative to its peak
+        sem = np.nanmax(sd / np.sqrt(2)) / np.nanmax(np.abs(mean))
+        assert float(ds.micro_standard_error[k]) == pytest.approx(sem, rel=1e-9)
+    assert ds.attrs["max_micro_standard_error"] == pytest.approx(
+        float(ds.micro_standard_error.max()), rel=1e-12)
     # the summary is a number only when every meso solve converged
     failed = int((~np.isfinite(ds.max_relative_force_error.values)).sum())
     assert ds.attrs["meso_failed"] == failed

@@ -155,8 +155,11 @@ def _forced_friction(monkeypatch, contacts=True, plate=False):
 
 #: variables that say how the solve went, not what it found (the friction path counts
 #: its contacts as slipping and reports an unknown inertia; a different factoriser)
+#: (snap-throughs are counted on frictionless packings only: there is no stored energy
+#: to balance against the plates' work where friction dissipates)
 _BOOKKEEPING = {"stable", "negative_eigenvalues", "sticking_contacts", "slipping_contacts",
-                "newton_iterations", "residual", "substeps", "cutbacks"}
+                "newton_iterations", "residual", "substeps", "cutbacks", "snap_throughs",
+                "snap_dissipation"}
 
 
 #: the scale a variable's round-off is measured against (near-zero components of a

@@ -9,20 +9,8 @@ dofs) hands the increment to descent from the last stable state, recorded in
 import warnings
 
 import numpy as np
-import pytest
 
 from multiscale_tow.micro.solve import solve
-from multiscale_tow.sweep.design import Design
-
-
-@pytest.fixture(scope="module")
-def small_random_tow():
-    # the default design's physics (random wavy AS4 tow in a die, 1 % steps) on a
-    # 62-filament tow; with seed 3 Newton's method meets a saddle at increment 14
-    design = Design.default()
-    scene = design.scene(design.design_points()[3])
-    return scene.replace({"tow.semi_axes": [0.06e-3, 0.02e-3], "tow.seed": 3,
-                          "loading.increments": 25})
 
 
 def test_newton_leaves_a_saddle_for_descent_and_both_methods_agree(small_random_tow):
