@@ -89,7 +89,7 @@ class Solver:
     linear_solver: str = "auto"              #: auto (qdldl if installed) | qdldl | superlu
     line_search: bool = True                 #: energy back-tracking
     stability: bool = True                   #: inertia of the tangent at each increment
-    descent: str = "shifted"                 #: minimise on an indefinite tangent: shifted | projected
+    descent: str = "projected"               #: minimise on an indefinite tangent: projected | shifted
     snap_refinement: int = 0                 #: halvings of a step that snaps through (0: off)
     snap_tolerance: float = 0.02             #: dissipated / plate work that marks a snap-through
 

@@ -23,7 +23,15 @@ on a merit function. Two methods:
   nearest equilibrium, stable or not; the inertia below says which.
 * ``"minimise"``: the merit is the energy and λ also grows until the shifted
   tangent is positive definite, so every step descends and the iteration leaves
-  unstable equilibria. Near a saddle it converges only linearly.
+  unstable equilibria. Near a saddle it converges only linearly. With ``projected``
+  (``solver.descent = "projected"``, the scene's default) an indefinite tangent is
+  first replaced by the problem's ``projected_tangent(u)``: each element's stiffness
+  with its negative eigenvalues set to zero, positive semidefinite by construction
+  and the exact tangent wherever no element is compressed or softening. A shift that
+  makes the whole tangent definite must exceed its most negative eigenvalue and damps
+  every soft mode with it; the projection keeps the stiff ones. Measured: the 12K
+  random tow's descent took 376 iterations instead of 696, the default design's
+  packings 20–25 % fewer.
 
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
