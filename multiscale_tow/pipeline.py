@@ -280,7 +280,7 @@ def _noise_text(chk):
     n = int(chk.replicates.values.min()) if "replicates" in chk else 0
     return (f" The held-out micro forces are means of {n} packing replicates whose "
             f"standard error reaches {100 * sem:.2f} % of the peak force (replicate std "
-            "/ √N): an error of about that size is the reference's noise, not the law's")
+            "/ √N): an error of about that size is the reference's noise, not the law's.")
 
 
 def _report(outdir, cube, law, at, times, material, chk):
