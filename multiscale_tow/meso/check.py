@@ -209,7 +209,8 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     # the noise of the reference: the standard error of a replicate mean (std / √N),
     # at its largest over the strains, relative to the peak force (NaN: one replicate)
     n_rep = np.array([len(rows) for rows, _ in chosen], dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # all-NaN: one replicate
         sem = np.nanmax(F_sd / np.sqrt(n_rep)[:, None], axis=1) / peak
     sem[n_rep < 2] = np.nan
     pc = {"point": ("point", np.arange(n))}
