@@ -269,9 +269,9 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         # the upper triangle is all the LDLᵀ needs (SuperLU gets the whole matrix)
         def evaluate(v, energy=True):
             return problem.evaluate(v, energy=energy, upper=True)
-    project = getattr(problem, "projected_tangent", None) if symmetric else None
-    if not getattr(problem, "symmetric", False):
-        project = None
+    # (the projection is of the upper-triangle path only: a problem that says so)
+    project = (getattr(problem, "projected_tangent", None)
+               if getattr(problem, "symmetric", False) else None)
     energy, g, K = evaluate(u, energy=need_energy)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
