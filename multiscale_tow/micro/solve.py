@@ -131,8 +131,11 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                     model, prob, state_done, snap_tol, state_before))
             rep = newton(prob, u, run_opts)
             iters += rep.iterations
+            # energy, plate force and thickness of the converged state: the snap test
+            # below and the bookkeeping of an accepted step use the same evaluation
+            state = _plate_state(model, prob, u) if rep.converged and count_snaps else None
             if rep.snapped or (rep.converged and refine and _snapped(
-                    model, prob, u, state_done, snap_tol, state_before)):
+                    state_done, state, snap_tol, state_before)):
                 u[:] = u_saved
                 prob.restore(saved)
                 step = (t_try - t_done) / 2
@@ -160,7 +163,6 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                     prob.restore(saved[:2] + (prob.rods,) + saved[3:])
                     continue  # re-solve the same step without the broken rods
                 if count_snaps:
-                    state = _plate_state(model, prob, u)
                     before = state_done
                     if state_done is not None:
                         released = _released(state_done, state, state_before)
@@ -287,8 +289,12 @@ def _plate_state(model, prob, u):
     energy, blocks = model.element_terms(x, prob.pairs(x), prob.rods, tangent=False)
     g = model.gradient(blocks).reshape(-1, 2)
     share = 4.0 if model.quarter else 1.0
-    force = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
-    return share * energy, force, _thickness(model, prob)
+    return share * energy, _plate_force(model, prob, g), _thickness(model, prob)
+
+
+def _plate_force(model, prob, g):
+    """Compressive plate force [N/m] of the full tow from the gradient (N, 2)."""
+    return -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
 
 
 def _thickness(model, prob):
@@ -315,10 +321,9 @@ def _released(s0, s1, before=None):
     return _work(s0, s1, before) - (s1[0] - s0[0])
 
 
-def _snapped(model, prob, u, s0, tol, before=None):
-    """True when the converged step from state ``s0`` released more than ``tol`` of
-    the plate work (or any energy while the plate does next to none)."""
-    s1 = _plate_state(model, prob, u)
+def _snapped(s0, s1, tol, before=None):
+    """True when the converged step from state ``s0`` to ``s1`` released more than
+    ``tol`` of the plate work (or any energy while the plate does next to none)."""
     return (_released(s0, s1, before)
             > tol * max(abs(_work(s0, s1, before)), 1e-9 * abs(s1[0])))
 
@@ -347,15 +352,14 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     g = model.gradient(blocks).reshape(-1, 2)
     rec = {}                      # the outputs of the increment, by variable name
     share = 4.0 if model.quarter else 1.0     # modelled share of the full tow
-    rec["force"] = -float(g[prob.on_top, 1].sum()) * (2.0 if model.quarter else 1.0)
+    rec["force"] = _plate_force(model, prob, g)
     rec["bottom_force"] = (float(g[prob.on_bottom, 1].sum()) if not model.quarter
                               else rec["force"])
+    thickness = _thickness(model, prob)
     if model.quarter:
-        thickness = 2 * prob.top
         width = 2 * float((x[:, 0]).max() + d / 2)
         rec["plate_contacts"] = int(np.sum(np.where(model.on_x[prob.on_top], 1, 2)))
     else:
-        thickness = prob.top - prob.bottom
         width = float(x[:, 0].max() - x[:, 0].min() + d)
         rec["plate_contacts"] = int(prob.on_top.sum())
     rec["thickness"], rec["width"] = thickness, width
