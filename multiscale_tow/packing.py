@@ -120,13 +120,12 @@ def _relaxed(rng, n, ax, by, d, quarter, max_sweeps, min_gap, shape):
     x = np.array(pts[:n])
     dmin = d + min_gap
     target = dmin * (1 + 1e-6)
+    near = _NearPairs(target, skin=0.25 * d)
     for sweep in range(max_sweeps):
         grow = min(1.0, 0.7 + sweep / 300)
         dia = target * grow
-        pairs = cKDTree(x).query_pairs(dia, output_type="ndarray")
+        pairs, r, s = near(x, dia)
         if len(pairs):
-            r = x[pairs[:, 1]] - x[pairs[:, 0]]
-            s = np.linalg.norm(r, axis=1)
             if grow == 1.0 and s.min() >= dmin:
                 return x                      # every pair at least d + min_gap apart
             s = np.where(s > 0, s, 1e-3 * d)
@@ -138,6 +137,38 @@ def _relaxed(rng, n, ax, by, d, quarter, max_sweeps, min_gap, shape):
             return x
         x = _project_into(x, ax, by, d, quarter, shape)
     return None
+
+
+class _NearPairs:
+    """The pairs (i < j, in lexicographic order) of centres at most ``dia`` apart, with
+    their separations ``r = x_j − x_i`` and distances, from a Verlet list.
+
+    The list holds the pairs within ``radius + skin`` of the centres where it was built;
+    it is rebuilt once a centre has moved more than ``skin / 2`` since, so it holds
+    every pair within ``radius`` (≥ ``dia``) of the centres asked about. Searching the
+    list costs a fraction of a k-d tree's build and query, which the packer's sweeps
+    otherwise spent most of their time in; the order is fixed (lexicographic), so the
+    packer's sums do not depend on the tree's traversal.
+    """
+
+    def __init__(self, radius, skin):
+        self.radius, self.skin = radius, skin
+        self.at = None
+
+    def __call__(self, x, dia):
+        if dia > self.radius:
+            raise ValueError("the pair radius exceeds the list's")
+        if self.at is None or np.max(np.abs(x - self.at)) > 0.5 * self.skin:
+            cand = cKDTree(x).query_pairs(self.radius + self.skin, output_type="ndarray")
+            key = np.sort(cand[:, 0] * len(x) + cand[:, 1]) if len(cand) else np.zeros(0, int)
+            self.i, self.j = key // len(x), key % len(x)
+            self.at = x.copy()
+        i, j = self.i, self.j
+        dx, dy = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1]
+        s = np.sqrt(dx * dx + dy * dy)
+        keep = np.flatnonzero(s <= dia)
+        return (np.stack([i[keep], j[keep]], axis=1), np.stack([dx[keep], dy[keep]], axis=1),
+                s[keep])
 
 
 def _project_into(x, ax, by, d, quarter, shape="ellipse"):

@@ -233,6 +233,36 @@ class Model:
         descent direction for energy minimisation that is the exact Hessian wherever
         no element is compressed or softening.
         """
+        # the last state's terms are kept: Newton's last evaluation and the outputs of
+        # the increment ask for the same state (same lists, equal positions); a result
+        # with the tangent or the energy serves a call that asks for less
+        hit = getattr(self, "_sym_cache", None)
+        if (hit is not None and hit[0] is pairs and hit[1] is rods and hit[2] == projected
+                and (hit[3] or not tangent) and np.array_equal(hit[5], x)):
+            total, sets = hit[6]
+            if energy and not hit[4]:       # the same state's energy, summed as below
+                total = self._sym_energy(x, pairs, rods)
+                self._sym_cache = hit[:4] + (True, hit[5], (total, sets))
+            if not tangent and hit[3]:
+                sets = [(e, f, None) for e, f, _ in sets]
+            return (total if energy else None), sets
+        total, sets = self._sym_terms(x, pairs, rods, tangent, energy, bonded_first,
+                                      projected)
+        self._sym_cache = (pairs, rods, projected, tangent, energy, x.copy(), (total, sets))
+        return total, sets
+
+    def _sym_energy(self, x, pairs, rods):
+        """The energy of :meth:`sym_terms` alone (the same terms in the same order)."""
+        total = 0.0
+        for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
+            if elems.size:
+                total += _sum(elems.w * terms(elems, x, energy=True)[2])
+        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+            bp = self.bonded
+            total += _sum(bp.w * (0.5 * self.k_t * self.stick_terms(bp, x)[1] ** 2))
+        return total
+
+    def _sym_terms(self, x, pairs, rods, tangent, energy, bonded_first, projected):
         total = 0.0 if energy else None
         sets = []
         r_bonded = None

@@ -63,3 +63,39 @@ def test_random_tow_compresses_with_every_increment_converged():
 def test_volume_fraction_beyond_the_packer_is_refused():
     with pytest.raises(SceneError, match="volume_fraction"):
         Scene.paper().replace({"tow.packing": "random", "tow.volume_fraction": 0.78})
+
+
+def _tree_pairs(x, dia):
+    """The pairs at most ``dia`` apart from a fresh k-d tree, in lexicographic order."""
+    p = cKDTree(x).query_pairs(dia, output_type="ndarray").reshape(-1, 2)
+    p = p[np.lexsort((p[:, 1], p[:, 0]))]
+    r = x[p[:, 1]] - x[p[:, 0]]
+    return p, r, np.linalg.norm(r, axis=1)
+
+
+def test_the_packers_verlet_list_finds_what_a_fresh_tree_finds():
+    rng = np.random.default_rng(7)
+    x = rng.uniform(0, 30 * D, size=(400, 2))
+    near = packing._NearPairs(1.1 * D, skin=0.25 * D)
+    rebuilt = 0
+    for step in range(40):
+        # small moves (the list is kept) and, now and then, one past half the skin
+        x += rng.normal(scale=(0.3 if step % 7 == 6 else 0.01) * D, size=x.shape)
+        at = near.at
+        dia = D * (0.8 + 0.3 * rng.uniform())
+        got = near(x, dia)
+        rebuilt += near.at is not at
+        for a, b in zip(got, _tree_pairs(x, dia)):
+            np.testing.assert_array_equal(a, b)
+    assert 5 <= rebuilt < 40          # both paths were taken
+    with pytest.raises(ValueError):
+        near(x, 1.2 * D)
+
+
+@pytest.mark.parametrize("case", [(0.25e-3, 0.06e-3, 0.6, 3, False), (0.2e-3, 0.1e-3, 0.7, 1, True)])
+def test_the_packer_is_the_plain_relaxation_with_a_tree_each_sweep(monkeypatch, case):
+    a, b, vf, seed, quarter = case
+    fast = packing.random(a, b, 7e-6, vf, seed=seed, quarter=quarter)
+    monkeypatch.setattr(packing, "_NearPairs", lambda radius, skin: _tree_pairs)
+    np.testing.assert_array_equal(fast, packing.random(a, b, 7e-6, vf, seed=seed,
+                                                       quarter=quarter))

@@ -155,3 +155,46 @@ def test_fast_gradient_is_the_plain_one(name):
     x = u.reshape(-1, 2)
     blocks = model.element_terms(x, prob.pairs(x), prob.rods, tangent=False, energy=False)[1]
     np.testing.assert_array_equal(fast, model.gradient(blocks))
+
+
+def _fresh_sym_terms(model, *args, **kwargs):
+    model._sym_cache = None
+    return model.sym_terms(*args, **kwargs)
+
+
+def _same_terms(a, b):
+    assert (a[0] is None) == (b[0] is None)
+    if a[0] is not None:
+        assert a[0] == b[0]
+    assert len(a[1]) == len(b[1])
+    for (ea, fa, ka), (eb, fb, kb) in zip(a[1], b[1]):
+        assert ea is eb
+        np.testing.assert_array_equal(fa, fb)
+        assert (ka is None) == (kb is None)
+        if ka is not None:
+            for p, q in zip(ka, kb):
+                np.testing.assert_array_equal(p, q)
+
+
+@pytest.mark.parametrize("name", ["quarter square (images, planes)", "full random", "wavy"])
+def test_kept_terms_of_the_last_state_are_the_fresh_ones(name):
+    model, prob, u = _state(SCENES[name])
+    x = u.reshape(-1, 2)
+    pairs, rods = prob.pairs(x), prob.rods
+    for first, then in [((True, False), (True, True)), ((True, False), (False, True)),
+                        ((True, True), (False, False)), ((False, False), (True, True))]:
+        for projected in (False, True):
+            model.sym_terms(x, pairs, rods, tangent=first[0], energy=first[1],
+                            projected=projected)
+            kept = model.sym_terms(x, pairs, rods, tangent=then[0], energy=then[1],
+                                   projected=projected)
+            _same_terms(kept, _fresh_sym_terms(model, x, pairs, rods, tangent=then[0],
+                                               energy=then[1], projected=projected))
+    # another state, and the other projection, are evaluated afresh
+    model.sym_terms(x, pairs, rods)
+    y = x.copy()
+    y[3, 1] += 1e-3 * model.d
+    _same_terms(model.sym_terms(y, pairs, rods), _fresh_sym_terms(model, y, pairs, rods))
+    model.sym_terms(x, pairs, rods)
+    _same_terms(model.sym_terms(x, pairs, rods, projected=True),
+                _fresh_sym_terms(model, x, pairs, rods, projected=True))
