@@ -283,6 +283,17 @@ def _noise_text(chk):
             "/ √N): an error of about that size is the reference's noise, not the law's.")
 
 
+def _local_text(law):
+    """The chosen law's pointwise error by strain, as a sentence for the report."""
+    loc = (law.cross_validation or {}).get("local") or {}
+    if not loc.get("strain"):
+        return ""
+    from .law.fit import local_error_text
+    return ("\nThe errors above are relative to each curve's peak. Relative to the pressure at "
+            "the same strain (what a forming code reads from the table at a given Vf), "
+            "the " + local_error_text(law) + " (`cross_validation.local` in law.json).\n")
+
+
 def _report(outdir, cube, law, at, times, material, chk):
     from .meso.check import summary_table
     cv = law.cross_validation
@@ -297,6 +308,7 @@ def _report(outdir, cube, law, at, times, material, chk):
     band_row = ("| [law_band.png](law_band.png) | the law and its seed-to-seed scatter band "
                 "over the replicate curves |\n") if band else ""
     band_img = "![band](law_band.png)\n" if band else ""
+    local_text = _local_text(law)
     scatter_text = (f"\nSeed-to-seed scatter: {law.scatter['replicates']} packing replicates "
                     f"per point; the largest relative standard deviation of the pressure "
                     f"over the strains > 0 is {100 * law.scatter['max_relative_std']:.1f} % "
@@ -345,6 +357,7 @@ Model **{law.model}** fitted to the {law.target} (plate force / initial width), 
 | model | CV RMS relative error | CV max relative error |
 |---|---|---|
 {chr(10).join(rows)}
+{local_text}
 
 Nonlinearity: over {nl['points']} design points, the median of (tangent at 4–5 %) /
 (tangent at 0–1 %) of the replicate-mean pressure is {_ratio(nl['median'])} (min

@@ -220,6 +220,10 @@ def _header_lines(law, at, units, notes=()):
              f", max {_frac(law.cross_validation.get('max_relative_error'))} (fractions)",
              "validity: " + "; ".join(f"{k} [{v['min']:g}, {v['max']:g}]"
                                       for k, v in law.validity.items())]
+    from .fit import local_error_text
+    local = local_error_text(law)
+    if local:
+        lines.insert(3, local)
     if not law.monotone:
         lines.append("WARNING: the law is not monotone on every fitted point")
     prov = law.provenance or {}

@@ -544,7 +544,48 @@ def _fold_errors(law, data, fold):
     law stands for the ensemble; the seed-to-seed scatter is reported on its own)."""
     groups, first = np.unique(data.group[fold], return_index=True)
     truth = np.array([data.p[fold][data.group[fold] == g].mean(axis=0) for g in groups])
-    return _curve_errors(_predict(law, data, fold[first]), truth)
+    pred = _predict(law, data, fold[first])
+    return _curve_errors(pred, truth), _local_errors(pred, truth)
+
+
+def _local_errors(pred, truth):
+    """Pointwise relative errors |p_law − p_micro| / p_micro (NaN where the micro
+    pressure is not positive)."""
+    with np.errstate(all="ignore"):
+        return np.where(truth > 0, np.abs(pred - truth) / truth, np.nan)
+
+
+def local_error_summary(local, strain):
+    """Per strain > 0: the median and the largest pointwise relative error over the
+    held-out curves of the cross-validation (None where no curve has a positive
+    pressure)."""
+    pos = strain > 0
+    out = {"strain": strain[pos].tolist(), "median": [], "max": []}
+    for k in np.flatnonzero(pos):
+        col = local[:, k][np.isfinite(local[:, k])] if local.size else np.zeros(0)
+        out["median"].append(float(np.median(col)) if col.size else None)
+        out["max"].append(float(np.max(col)) if col.size else None)
+    out["definition"] = ("|p_law - p_micro| / p_micro at each strain, over the held-out "
+                         "curves of the cross-validation (p_micro: the replicate mean)")
+    return out
+
+
+def local_error_text(law, picks=4):
+    """The pointwise cross-validated error in one line, at ``picks`` strains spread over
+    the validity (median / max over the held-out curves), or '' if there is none."""
+    loc = (law.cross_validation or {}).get("local") or {}
+    strain = loc.get("strain") or []
+    if not strain:
+        return ""
+    at = sorted({int(round(i)) for i in np.linspace(0, len(strain) - 1, picks)})
+    parts = [f"{strain[i]:g}: {_pct_or(loc['median'][i])} / {_pct_or(loc['max'][i])}"
+             for i in at]
+    return ("pointwise error |p_law - p_micro| / p_micro of the cross-validation "
+            "(median / max), by strain: " + "; ".join(parts))
+
+
+def _pct_or(v):
+    return "n/a" if v is None else f"{100 * v:.3g} %"
 
 
 def _curve_errors(pred, truth):
@@ -583,7 +624,7 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
     reg = Regressors.from_factors(data.names, data.factors[train])
     scores, laws = {}, {}
     for m in models:
-        errs = []
+        errs, local = [], []
         tg = np.unique(data.group[train])
         folds = ([data.rows(f) for f in _folds(tg, seed)] if len(tg) > 1 else [])
         for fold in folds:
@@ -591,7 +632,9 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
             if len(rest) == 0:
                 continue
             law = _make_law(m, data, rest, Regressors.from_factors(data.names, data.factors[rest]))
-            errs.append(_fold_errors(law, data, fold))
+            err, loc = _fold_errors(law, data, fold)
+            errs.append(err)
+            local.append(loc)
         e = np.concatenate(errs) if errs else np.full((1, data.strain.size), np.nan)
         e = e[:, data.strain > 0]
         with np.errstate(all="ignore"):
@@ -601,6 +644,10 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
                      "max_relative_error": None if diverged else mx,
                      "diverged": bool(diverged),
                      "folds": len(folds)}
+        if not diverged:
+            scores[m]["local"] = local_error_summary(
+                np.concatenate(local) if local else np.zeros((0, data.strain.size)),
+                data.strain)
         laws[m] = _make_law(m, data, train, reg)
     return laws, scores, data, train, held
 

@@ -308,3 +308,41 @@ def test_the_best_law_is_the_best_that_rises():
     # asked for by name, the falling spline is given, and says so
     named = fit(cube, model="spline")
     assert named.model == "spline" and named.monotone is False
+
+
+def _point_of(law_factors):
+    return (int(np.flatnonzero(AR == law_factors["aspect_ratio"])[0]),
+            int(np.flatnonzero(EF == law_factors["fiber_modulus"])[0]))
+
+
+def test_pointwise_error_is_the_leave_one_out_error_at_each_strain():
+    # power laws fitted to toll curves: a misfit that differs from strain to strain
+    cube = synthetic_cube("toll", noise=0.0)
+    law = fit(cube, model="power")
+    loc = law.cross_validation["local"]
+    assert loc["strain"] == STRAIN[1:].tolist()
+    held = {_point_of(h) for h in law.held_out}
+    train = [(i, j) for i in range(AR.size) for j in range(EF.size) if (i, j) not in held]
+    assert len(train) == 10          # leave-one-point-out over the fitted points
+    errors = []
+    for i, j in train:
+        # the same fit without point (i, j) and the held-out points (marked failed)
+        sub = cube.copy(deep=True)
+        status = sub.status.values.copy()
+        for k, m in held | {(i, j)}:
+            status[k, m] = 0
+        sub["status"] = (sub.status.dims, status)
+        other = fit(sub, model="power", hold_out=0)
+        truth = cube.force.values[i, j] / cube.width.values[i, j, 0]
+        pred = other.stress(STRAIN, aspect_ratio=AR[i], fiber_modulus=EF[j])
+        errors.append(np.abs(pred - truth)[1:] / truth[1:])
+    errors = np.array(errors)
+    np.testing.assert_allclose(loc["median"], np.median(errors, axis=0), rtol=1e-5)
+    np.testing.assert_allclose(loc["max"], np.max(errors, axis=0), rtol=1e-5)
+    # relative to the pressure at the same strain, the small strains are the worst here
+    assert loc["median"][0] > 3 * law.cross_validation["rms_relative_error"]
+
+
+def test_the_pointwise_error_of_the_generating_law_is_zero():
+    law = fit(synthetic_cube("toll", noise=0.0), model="toll")
+    assert max(law.cross_validation["local"]["max"]) < 1e-6
