@@ -5,7 +5,8 @@ The overhead is (runner with 1 worker − the same solves in a plain loop) / poi
 the runner then also writes one netCDF per point and assembles the cube.
 
 The random-packing case (``--case random``): 8 points (4 packing seeds × 2 coating
-moduli) of a full tow, Vf 0.6, about 480 filaments, 50 increments. Each run is a
+moduli; ``--seeds K``: 2 K points) of a full tow, Vf 0.6, about 480 filaments
+(``--tow A B`` sets the semi-axes), 50 increments. Each run is a
 fresh process (``python -c``: import, ``run``, exit); the efficiency is
 T(1 worker) / (2 T(2 workers)), for the whole process and for the ``run`` call. The
 CPU time of all the processes of a run shows the work that 2 workers add (imports,
@@ -44,7 +45,7 @@ semi_axes = [{a}, {b}]
 final_strain = 0.05
 increments = 50
 [factors]
-"tow.seed" = [0, 1, 2, 3]
+"tow.seed" = {seeds}
 coating_modulus = [1e9, 3e9]
 """
 
@@ -84,10 +85,10 @@ def _one_run(workers, design):
     return res
 
 
-def random_efficiency(repeat, max_foreign=0.1, tries=10, semi_axes=(0.2e-3, 0.1e-3)):
+def random_efficiency(repeat, max_foreign=0.1, tries=10, semi_axes=(0.2e-3, 0.1e-3), seeds=4):
     """Runs on which other processes kept more than ``max_foreign`` cores busy are
     repeated (up to ``tries`` times, then kept and flagged)."""
-    design = RANDOM_DESIGN.format(a=semi_axes[0], b=semi_axes[1])
+    design = RANDOM_DESIGN.format(a=semi_axes[0], b=semi_axes[1], seeds=list(range(seeds)))
     from multiscale_tow.micro.model import build_model
     filaments = build_model(Design.from_toml_text(design).scene({"tow.seed": 0})).n
     runs = {1: [], 2: []}
@@ -138,9 +139,12 @@ def main(argv=None):
     ap.add_argument("--tow", type=float, nargs=2, default=(0.2e-3, 0.1e-3),
                     metavar=("A", "B"), help="semi-axes of the random design's tow [m] "
                     "(default 0.2e-3 0.1e-3: about 480 filaments)")
+    ap.add_argument("--seeds", type=int, default=4, help="packing seeds of the random "
+                    "design (points = 2 x seeds; default 4)")
     args = ap.parse_args(argv)
     if args.case in ("random", "all"):
-        random_efficiency(args.repeat, args.max_foreign, semi_axes=args.tow)
+        random_efficiency(args.repeat, args.max_foreign, semi_axes=args.tow,
+                          seeds=args.seeds)
     if args.case == "random":
         return
     # the lattice design (the default until the fourth session): 36 very small solves,
