@@ -95,7 +95,11 @@ SPREAD_LIMIT = 0.01   #: largest force spread of a point used in a fit
 def stack_points(cube):
     """The cube with its design points on one dimension ``point``, and the names of
     the factors (the grid's dimensions, or the coordinates of a ``sample`` design)."""
-    dims = [d for d in cube.force.dims if d != "strain"]
+    # replicates last: the rows of one design point are then consecutive (``prepare``
+    # groups them so), whatever the order of the cube's dimensions (a cube joined
+    # along ``replicate`` with xarray.concat has it first)
+    dims = [d for d in cube.force.dims if d not in ("strain", "replicate")]
+    dims += ["replicate"] if "replicate" in cube.force.dims else []
     stacked = cube.stack(point=dims) if dims else cube.expand_dims("point")
     if "sample" in dims:
         names = [n for n in cube.coords if cube[n].dims == ("sample",) and n != "sample"]
@@ -159,8 +163,8 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     prov = {k: cube.attrs.get(k, "") for k in ("source", "history", "design_fingerprint",
                                                "design")}
     prov.update(physics_provenance(cube))
-    # the replicate dimension is the cube's last before strain: rows of one design point
-    # are consecutive after stacking
+    # the replicates are stacked last (``stack_points``): rows of one design point are
+    # consecutive
     reps = int(cube.sizes.get("replicate", 0))
     group = np.arange(n_points) // reps if reps else np.arange(n_points)
     return Data(names=list(names), factors=factors[ok].astype(float),
@@ -543,9 +547,14 @@ def _fold_errors(law, data, fold):
     """Errors of a law on held-out rows: against each design point's replicate mean (the
     law stands for the ensemble; the seed-to-seed scatter is reported on its own)."""
     groups, first = np.unique(data.group[fold], return_index=True)
-    truth = np.array([data.p[fold][data.group[fold] == g].mean(axis=0) for g in groups])
+    rows = [data.p[fold][data.group[fold] == g] for g in groups]
+    truth = np.array([r.mean(axis=0) for r in rows])
     pred = _predict(law, data, fold[first])
-    return _curve_errors(pred, truth), _local_errors(pred, truth)
+    # the standard error of each held-out mean, relative to it (NaN without replicates)
+    with np.errstate(all="ignore"):
+        noise = np.array([r.std(axis=0, ddof=1) / np.sqrt(len(r)) if len(r) > 1
+                          else np.full(r.shape[1], np.nan) for r in rows]) / truth
+    return _curve_errors(pred, truth), _local_errors(pred, truth), noise
 
 
 def _local_errors(pred, truth):
@@ -555,18 +564,28 @@ def _local_errors(pred, truth):
         return np.where(truth > 0, np.abs(pred - truth) / truth, np.nan)
 
 
-def local_error_summary(local, strain):
+def local_error_summary(local, strain, noise=None):
     """Per strain > 0: the median and the largest pointwise relative error over the
     held-out curves of the cross-validation (None where no curve has a positive
-    pressure)."""
+    pressure); with replicates also the median relative standard error of those
+    curves (the replicate means) themselves."""
     pos = strain > 0
     out = {"strain": strain[pos].tolist(), "median": [], "max": []}
+
+    def finite(a, k):
+        return a[:, k][np.isfinite(a[:, k])] if a is not None and a.size else np.zeros(0)
     for k in np.flatnonzero(pos):
-        col = local[:, k][np.isfinite(local[:, k])] if local.size else np.zeros(0)
+        col = finite(local, k)
         out["median"].append(float(np.median(col)) if col.size else None)
         out["max"].append(float(np.max(col)) if col.size else None)
+    if noise is not None and any(finite(noise, k).size for k in np.flatnonzero(pos)):
+        out["mean_standard_error"] = [float(np.median(finite(noise, k)))
+                                      if finite(noise, k).size else None
+                                      for k in np.flatnonzero(pos)]
     out["definition"] = ("|p_law - p_micro| / p_micro at each strain, over the held-out "
-                         "curves of the cross-validation (p_micro: the replicate mean)")
+                         "curves of the cross-validation (p_micro: the replicate mean); "
+                         "mean_standard_error: the median over those curves of the "
+                         "replicate mean's standard error (std / sqrt(N)) over the mean")
     return out
 
 
@@ -580,8 +599,13 @@ def local_error_text(law, picks=4):
     at = sorted({int(round(i)) for i in np.linspace(0, len(strain) - 1, picks)})
     parts = [f"{strain[i]:g}: {_pct_or(loc['median'][i])} / {_pct_or(loc['max'][i])}"
              for i in at]
-    return ("pointwise error |p_law - p_micro| / p_micro of the cross-validation "
+    text = ("pointwise error |p_law - p_micro| / p_micro of the cross-validation "
             "(median / max), by strain: " + "; ".join(parts))
+    se = loc.get("mean_standard_error")
+    if se:
+        text += ("; the held-out replicate means' own standard error (median): "
+                 + " / ".join(_pct_or(se[i]) for i in at))
+    return text
 
 
 def _pct_or(v):
@@ -624,7 +648,7 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
     reg = Regressors.from_factors(data.names, data.factors[train])
     scores, laws = {}, {}
     for m in models:
-        errs, local = [], []
+        errs, local, noise = [], [], []
         tg = np.unique(data.group[train])
         folds = ([data.rows(f) for f in _folds(tg, seed)] if len(tg) > 1 else [])
         for fold in folds:
@@ -632,9 +656,10 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
             if len(rest) == 0:
                 continue
             law = _make_law(m, data, rest, Regressors.from_factors(data.names, data.factors[rest]))
-            err, loc = _fold_errors(law, data, fold)
+            err, loc, se = _fold_errors(law, data, fold)
             errs.append(err)
             local.append(loc)
+            noise.append(se)
         e = np.concatenate(errs) if errs else np.full((1, data.strain.size), np.nan)
         e = e[:, data.strain > 0]
         with np.errstate(all="ignore"):
@@ -647,7 +672,7 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
         if not diverged:
             scores[m]["local"] = local_error_summary(
                 np.concatenate(local) if local else np.zeros((0, data.strain.size)),
-                data.strain)
+                data.strain, np.concatenate(noise) if noise else None)
         laws[m] = _make_law(m, data, train, reg)
     return laws, scores, data, train, held
 

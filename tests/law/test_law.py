@@ -346,3 +346,41 @@ def test_pointwise_error_is_the_leave_one_out_error_at_each_strain():
 def test_the_pointwise_error_of_the_generating_law_is_zero():
     law = fit(synthetic_cube("toll", noise=0.0), model="toll")
     assert max(law.cross_validation["local"]["max"]) < 1e-6
+
+
+def test_pointwise_error_comes_with_the_held_out_means_standard_error():
+    base = synthetic_cube("toll", noise=0.0)
+    reps = []
+    for k, f in enumerate([0.9, 1.0, 1.1]):     # replicates scaled by a known factor
+        c = base.copy(deep=True)
+        c["force"] = c.force * f
+        reps.append(c)
+    cube = xr.concat(reps, dim="replicate").assign_coords(replicate=[0, 1, 2])
+    for v in ("status", "first_unstable_strain", "width", "volume_fraction"):
+        cube[v] = base[v]
+    law = fit(cube, model="toll")
+    assert law.scatter["replicates"] == 3
+    # mean = the base curve; std over (0.9, 1.0, 1.1) = 0.1 of it; SE = 0.1 / sqrt 3
+    se = law.cross_validation["local"]["mean_standard_error"]
+    np.testing.assert_allclose(se, 0.1 / np.sqrt(3), rtol=1e-9)
+    # the fit regresses the log of every replicate, so the law is their geometric mean,
+    # (0.9 * 1.0 * 1.1)^(1/3) = 0.99666 of the base curve, and its pointwise error
+    # against the (arithmetic) replicate mean is that shortfall at every strain
+    loc = law.cross_validation["local"]
+    np.testing.assert_allclose(loc["median"], 1 - 0.99 ** (1 / 3), rtol=1e-6)
+    np.testing.assert_allclose(loc["max"], 1 - 0.99 ** (1 / 3), rtol=1e-6)
+
+
+def test_replicates_are_grouped_whatever_the_order_of_the_cube_dimensions():
+    base = synthetic_cube("toll", noise=0.02)
+    reps = [base.copy(deep=True) for _ in range(3)]
+    for k, c in enumerate(reps):
+        c["force"] = c.force * (1 + 0.05 * (k - 1))
+    first = xr.concat(reps, dim="replicate").assign_coords(replicate=[0, 1, 2])
+    for v in ("status", "first_unstable_strain", "width", "volume_fraction"):
+        first[v] = base[v]
+    last = first.transpose("aspect_ratio", "fiber_modulus", "replicate", "strain")
+    a, b = fit(first, model="toll"), fit(last, model="toll")
+    assert a.held_out == b.held_out
+    np.testing.assert_allclose(a.coefficients, b.coefficients, rtol=1e-9)
+    assert a.scatter["max_relative_std"] == pytest.approx(0.05, rel=1e-9)
