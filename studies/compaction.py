@@ -9,6 +9,10 @@ Va = 0.80–0.83, Toll's power law p ∝ Vf^n (n = 5–15) through Gutowski's mi
 at Vf 0.60, and the seed's rigid-disc model on the same packings.
 
     python studies/compaction.py [--seeds 3] [--out studies/out/compaction]
+        [--coating THICKNESS MODULUS]
+
+``--coating`` gives the tows a sizing belt (the main job's design has one), to see
+what the belt adds to the dry bundle that Gutowski's law describes.
 
 Prints the table of the README and writes ``compaction.nc`` and ``compaction.png``.
 """
@@ -43,13 +47,18 @@ def toll(vf, n, vf_ref=0.60):
 
 
 def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30,
-          lateral="die", shape="rectangle"):
+          lateral="die", shape="rectangle", coating=None):
+    """The compaction scene of one packing seed; ``coating = (thickness [m], modulus
+    [Pa])`` gives it a sizing belt (dry, none, by default)."""
     from multiscale_tow import Scene
     changes = {"tow.fiber_diameter": D, "tow.semi_axes": list(semi_axes),
                "tow.packing": "random", "tow.volume_fraction": V0, "tow.seed": seed,
                "tow.symmetry": "full", "tow.shape": shape, "fiber.modulus": E, "fiber.poisson_ratio": NU,
-               "coating.thickness": 0.0, "loading.lateral": lateral,
+               "coating.thickness": 0.0 if coating is None else coating[0],
+               "loading.lateral": lateral,
                "loading.final_strain": final_strain, "loading.increments": increments}
+    if coating is not None:
+        changes["coating.modulus"] = coating[1]
     if law == "wavy":
         changes.update({"contact.law": "wavy", "contact.waviness_height": HEIGHT,
                         "contact.waviness_span": BETA * HEIGHT})
@@ -80,6 +89,10 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=3, help="packing replicates (default 3)")
     ap.add_argument("--out", default="studies/out/compaction", help="output folder")
     ap.add_argument("--increments", type=int, default=30, help="increments to 30 %%")
+    ap.add_argument("--coating", type=float, nargs=2, default=None,
+                    metavar=("THICKNESS", "MODULUS"),
+                    help="a sizing belt of this thickness [m] and modulus [Pa] (default: "
+                         "none, a dry tow as Gutowski's)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -92,7 +105,8 @@ def main(argv=None):
             t0 = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                ds = solve(scene(seed, law, increments=args.increments), progress=False)
+                ds = solve(scene(seed, law, increments=args.increments,
+                                 coating=args.coating), progress=False)
             wall = time.perf_counter() - t0
             reached = float(np.nanmax(np.where(ds.converged.values.astype(bool),
                                                ds.volume_fraction.values, np.nan)))
@@ -111,7 +125,9 @@ def main(argv=None):
          "gutowski_high": ("volume_fraction", gutowski(vf_grid, VA_BAND[0]), {"units": "Pa"})},
         coords={"volume_fraction": vf_grid, "seed": np.arange(args.seeds)},
         attrs={"waviness_height": HEIGHT, "waviness_span": BETA * HEIGHT,
-               "fiber_diameter": D, "fiber_modulus": E, "V0": V0})
+               "fiber_diameter": D, "fiber_modulus": E, "V0": V0,
+               "coating_thickness": args.coating[0] if args.coating else 0.0,
+               "coating_modulus": args.coating[1] if args.coating else 0.0})
     table.to_netcdf(out / "compaction.nc")
     print()
     print("| Vf | rigid discs (seed model) | wavy model (mean of seeds; min–max) | "
@@ -134,7 +150,9 @@ def main(argv=None):
     table.attrs["effective_Va"] = va
     print(f"\nGutowski's form with V0 = {V0}, β = {BETA} fitted to the wavy model's mean "
           f"curve (Vf 0.55–0.71) by its Va alone: Va = {va:.3f} (AS4: 0.80–0.83)")
-    _plot(vf_grid, rows, out / "compaction.png")
+    what = ("dry AS4 tow" if not args.coating else
+            f"AS4 tow, {args.coating[0] * 1e6:g} µm / {args.coating[1] / 1e9:g} GPa belt")
+    _plot(vf_grid, rows, out / "compaction.png", what)
     print(f"\nwrote {out / 'compaction.nc'} and {out / 'compaction.png'}")
     return table
 
@@ -155,7 +173,7 @@ def _fmt(p):
     return f"{p / 1e6:.3g} MPa" if p >= 1e5 else f"{p / 1e3:.3g} kPa"
 
 
-def _plot(vf, rows, path):
+def _plot(vf, rows, path, what="dry AS4 tow"):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -172,7 +190,7 @@ def _plot(vf, rows, path):
     ax.set_ylim(1e1, 1e10)
     ax.set_xlabel("fibre volume fraction Vf")
     ax.set_ylabel("pressure F / W [Pa]")
-    ax.set_title("dry AS4 tow, d = 7 µm, Vf0 = 0.5, β = 350")
+    ax.set_title(f"{what}, d = 7 µm, Vf0 = 0.5, β = 350")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()

@@ -1,0 +1,33 @@
+"""studies/compaction.py: its scenes and Gutowski's law, by hand."""
+import importlib.util
+import math
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "studies" / "compaction.py"
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("compaction", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_gutowski_by_hand():
+    mod = _module()
+    # A_s = 3 pi E / beta^4; at Vf 0.6, Va 0.8, V0 0.5
+    a_s = 3 * math.pi * 234e9 / 350 ** 4
+    want = a_s * (math.sqrt(0.6 / 0.5) - 1) / (math.sqrt(0.8 / 0.6) - 1) ** 4
+    assert math.isclose(float(mod.gutowski(0.6, 0.8)), want, rel_tol=1e-12)
+    assert float(mod.gutowski(0.45, 0.8)) == 0.0          # below V0: no load
+
+
+def test_the_scene_is_dry_unless_a_coating_is_given():
+    mod = _module()
+    dry = mod.scene(2)
+    assert dry.coating.thickness == 0.0 and dry.contact.law == "wavy"
+    assert dry.tow.seed == 2 and dry.loading.lateral == "die"
+    assert math.isclose(dry.contact.waviness_span, 350 * dry.contact.waviness_height)
+    coated = mod.scene(2, coating=(0.5e-6, 3e9))
+    assert coated.coating.thickness == 0.5e-6 and coated.coating.modulus == 3e9
+    assert coated.replace({"coating.thickness": 0.0, "coating.modulus": dry.coating.modulus}) == dry
