@@ -127,7 +127,12 @@ def law_figures(law, cube, outdir) -> list[Path]:
     out = [outdir / "fit_curves.png"]
     fig.savefig(out[0], dpi=150)
     plt.close(fig)
-    fig, ax = plt.subplots(figsize=(5, 3.5))
+    scores = law.cross_validation["all_models"]
+    local = {n: sc.get("local") for n, sc in scores.items() if sc.get("local")}
+    if local:
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    else:
+        fig, ax = plt.subplots(figsize=(5, 3.5))
     names = list(law.cross_validation["all_models"])
     rms = [law.cross_validation["all_models"][n]["rms_relative_error"] for n in names]
     mx = [law.cross_validation["all_models"][n]["max_relative_error"] for n in names]
@@ -135,10 +140,30 @@ def law_figures(law, cube, outdir) -> list[Path]:
     ax.bar(xs - 0.2, [100 * (v if v is not None else np.nan) for v in rms], 0.4, label="RMS")
     ax.bar(xs + 0.2, [100 * (v if v is not None else np.nan) for v in mx], 0.4, label="max")
     ax.set_xticks(xs, [n + ("\n(diverged)" if r is None else "") for n, r in zip(names, rms)])
-    ax.set_ylabel("cross-validated error [%]")
-    ax.set_title("held-out error per model")
+    ax.set_ylabel("cross-validated error [% of the peak]")
+    ax.set_title("held-out error per model, relative to each curve's peak")
     ax.legend()
     ax.grid(alpha=0.3, axis="y")
+    if local:
+        # the pointwise error: what a table read at a given strain (Vf) is off by
+        for i, (n, loc) in enumerate(local.items()):
+            med = np.array([np.nan if v is None else v for v in loc["median"]], float)
+            ax2.plot(100 * np.asarray(loc["strain"]), 100 * med, "-o", ms=2.5, color=f"C{i}",
+                     lw=2.2 if n == law.model else 1.0,
+                     label=n + (" (chosen)" if n == law.model else ""))
+        se = next((loc.get("mean_standard_error") for loc in local.values()
+                   if loc.get("mean_standard_error")), None)
+        if se:
+            loc = next(iter(local.values()))
+            ax2.plot(100 * np.asarray(loc["strain"]),
+                     100 * np.array([np.nan if v is None else v for v in se], float), "k--",
+                     lw=1.0, label="the held-out means' standard error")
+        ax2.set_yscale("log")
+        ax2.set_xlabel("transverse strain [%]")
+        ax2.set_ylabel("|p_law − p_micro| / p_micro [%] (median)")
+        ax2.set_title("pointwise held-out error")
+        ax2.grid(alpha=0.3, which="both")
+        ax2.legend(fontsize=7)
     fig.tight_layout()
     out.append(outdir / "fit_cv.png")
     fig.savefig(out[1], dpi=150)
