@@ -1,5 +1,6 @@
 """studies/law_sensitivity.py: shifts of packings, replicate means and laws, by hand."""
 import importlib.util
+import json
 import math
 from pathlib import Path
 
@@ -88,3 +89,59 @@ def test_the_fine_design_changes_only_the_increments():
     plain = 'kind = "grid"\n[base.loading]\nfinal_strain = 0.05\n[factors]\n"tow.seed" = [1, 2]\n'
     d = Design.from_toml_text(mod.fine_design_text(plain, 3, 25))
     assert d.scene(d.points()[0]).loading.increments == 75
+
+
+TINY = """kind = "grid"
+replicates = 3
+[base.tow]
+semi_axes = [0.08e-3, 0.04e-3]
+fiber_diameter = 7e-6
+packing = "random"
+volume_fraction = 0.5
+symmetry = "full"
+shape = "rectangle"
+[base.contact]
+law = "wavy"
+waviness_height = 1.9369e-6
+waviness_span = 6.779e-4
+[base.coating]
+thickness = 0.5e-6
+[base.solver]
+method = "minimise"
+max_iterations = 400
+predictor = "tangent"
+[base.loading]
+lateral = "die"
+final_strain = 0.1
+increments = 5
+[factors]
+coating_modulus = [1e9, 2e9, 3e9]
+fiber_modulus = [200e9, 300e9]
+"""
+
+
+def test_run_makes_both_runs_and_compares_them(tmp_path, capsys):
+    mod = _module()
+    design = tmp_path / "tiny.toml"
+    design.write_text(TINY)
+    out = tmp_path / "out"
+    assert mod.main(["--run", str(design), "--out", str(out), "--json",
+                     str(tmp_path / "s.json")]) == 0
+    fine = xr.open_dataset(out / "increments_x2" / "cube.nc")
+    base = xr.open_dataset(out / "base" / "cube.nc")
+    assert fine.sizes["strain"] == 11 and base.sizes["strain"] == 6
+    assert fine.sizes["replicate"] == base.sizes["replicate"] == 3
+    result = json.loads((tmp_path / "s.json").read_text())
+    assert result["cubes"]["packings"] == 18
+    assert len(result["laws"]["per_point"]) == 6
+    assert "packings above 1 %" in capsys.readouterr().out
+    # a second call reuses both runs (nothing solved again)
+    stamp = (out / "base" / "law.json").stat().st_mtime_ns
+    assert mod.main(["--run", str(design), "--out", str(out)]) == 0
+    assert (out / "base" / "law.json").stat().st_mtime_ns == stamp
+
+
+def test_folders_without_runs_are_refused(tmp_path):
+    mod = _module()
+    with pytest.raises(SystemExit, match="no cube.nc"):
+        mod.main([str(tmp_path), str(tmp_path)])
