@@ -12,6 +12,18 @@ REFERENCES = ("skfem", "ansys.dyna.core", "dask", "dask.distributed", "nbclient"
               "nbformat", "jupytext")
 
 
+def load_study(name):
+    """The script ``studies/<name>.py`` as a module (the studies are scripts, not a
+    package)."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "studies" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def references_required():
     return os.environ.get("MULTISCALE_TOW_REQUIRE_REFERENCES", "") not in ("", "0")
 

@@ -1,16 +1,11 @@
 """studies/compaction.py: its scenes and Gutowski's law, by hand."""
-import importlib.util
 import math
-from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "studies" / "compaction.py"
+from tests.conftest import load_study
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("compaction", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("compaction")
 
 
 def test_gutowski_by_hand():

@@ -1,5 +1,4 @@
 """studies/law_sensitivity.py: shifts of packings, replicate means and laws, by hand."""
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -9,15 +8,11 @@ import pytest
 import xarray as xr
 
 from multiscale_tow.sweep import Design
-
-SCRIPT = Path(__file__).resolve().parents[1] / "studies" / "law_sensitivity.py"
+from tests.conftest import load_study
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("law_sensitivity", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("law_sensitivity")
 
 
 def _cube(force, strain):

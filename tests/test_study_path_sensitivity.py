@@ -1,16 +1,11 @@
 """studies/path_sensitivity.py: the replicate-mean spread, checked by hand."""
-import importlib.util
 import math
-from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "studies" / "path_sensitivity.py"
+from tests.conftest import load_study
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("path_sensitivity", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("path_sensitivity")
 
 
 def _row(base, variant, status="completed"):

@@ -238,12 +238,8 @@ def test_a_free_random_tow_completes_a_30_percent_compaction():
     # issue 13: Vf 0.5 -> 0.7 needs ~30 % thickness reduction; a free (no die) full
     # random tow of 250 filaments with the default design's physics gets there, every
     # increment converged (studies/large_compaction.py runs 28 such cases)
-    import importlib.util
-    from pathlib import Path
-    path = Path(__file__).resolve().parents[2] / "studies" / "large_compaction.py"
-    spec = importlib.util.spec_from_file_location("large_compaction", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    from tests.conftest import load_study
+    mod = load_study("large_compaction")
     scene = mod.scene(250, 0.5, 2)
     assert scene.loading.lateral != "die" and scene.loading.final_strain == 0.3
     import warnings
