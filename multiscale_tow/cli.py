@@ -101,9 +101,10 @@ def _fit(args):
         rising = "-" if rms is None else {True: "yes", False: "no"}.get(sc.get("monotone"), "?")
         print(f"{name:<12} {_pct(rms):>18} {_pct(mx):>18} {rising:>7}{mark}")
     from .law.fit import local_error_text
-    if local_error_text(law):
+    local = local_error_text(law)
+    if local:
         print(f"fit: {law.model}: the CV errors above are relative to each curve's peak; "
-              + local_error_text(law), file=sys.stderr)
+              + local, file=sys.stderr)
     print(f"fit: law {law.model} ({law.target}), monotone: {law.monotone}; wrote {args.output}",
           file=sys.stderr)
     if args.plots:
@@ -396,8 +397,9 @@ def describe_law(law, path=""):
         lines.append(f"  {name:<12} rms {_pct(sc.get('rms_relative_error')):>10} "
                      f"max {_pct(sc.get('max_relative_error')):>10}")
     from .law.fit import local_error_text
-    if local_error_text(law):
-        lines.append("  " + local_error_text(law))
+    local = local_error_text(law)
+    if local:
+        lines.append("  " + local)
     if law.excluded:
         lines.append("points: " + fit_counts(law))
     sc = getattr(law, "scatter", None) or d.get("scatter")

@@ -285,13 +285,13 @@ def _noise_text(chk):
 
 def _local_text(law):
     """The chosen law's pointwise error by strain, as a sentence for the report."""
-    loc = (law.cross_validation or {}).get("local") or {}
-    if not loc.get("strain"):
-        return ""
     from .law.fit import local_error_text
+    text = local_error_text(law)
+    if not text:
+        return ""
     return ("\nThe errors above are relative to each curve's peak. Relative to the pressure at "
             "the same strain (what a forming code reads from the table at a given Vf), "
-            "the " + local_error_text(law) + " (`cross_validation.local` in law.json).\n")
+            "the " + text + " (`cross_validation.local` in law.json).\n")
 
 
 def _report(outdir, cube, law, at, times, material, chk):

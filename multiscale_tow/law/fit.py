@@ -569,19 +569,16 @@ def local_error_summary(local, strain, noise=None):
     held-out curves of the cross-validation (None where no curve has a positive
     pressure); with replicates also the median relative standard error of those
     curves (the replicate means) themselves."""
-    pos = strain > 0
-    out = {"strain": strain[pos].tolist(), "median": [], "max": []}
+    pos = np.flatnonzero(strain > 0)
 
-    def finite(a, k):
-        return a[:, k][np.isfinite(a[:, k])] if a is not None and a.size else np.zeros(0)
-    for k in np.flatnonzero(pos):
-        col = finite(local, k)
-        out["median"].append(float(np.median(col)) if col.size else None)
-        out["max"].append(float(np.max(col)) if col.size else None)
-    if noise is not None and any(finite(noise, k).size for k in np.flatnonzero(pos)):
-        out["mean_standard_error"] = [float(np.median(finite(noise, k)))
-                                      if finite(noise, k).size else None
-                                      for k in np.flatnonzero(pos)]
+    def per_strain(a, reduce):
+        cols = [a[:, k][np.isfinite(a[:, k])] if a.size else np.zeros(0) for k in pos]
+        return [float(reduce(c)) if c.size else None for c in cols]
+    out = {"strain": strain[pos].tolist(), "median": per_strain(local, np.median),
+           "max": per_strain(local, np.max)}
+    se = per_strain(noise, np.median) if noise is not None else []
+    if any(v is not None for v in se):
+        out["mean_standard_error"] = se
     out["definition"] = ("|p_law - p_micro| / p_micro at each strain, over the held-out "
                          "curves of the cross-validation (p_micro: the replicate mean); "
                          "mean_standard_error: the median over those curves of the "
