@@ -96,15 +96,14 @@ def compare_laws(base_law, fine_law, cube):
     grids = np.meshgrid(*[cube[f].values for f in factors], indexing="ij")
     lo, hi = base_law.validity["strain"]["min"], base_law.validity["strain"]["max"]
     strain = np.linspace(lo, hi, 61)[1:]
-    worst, per_point = 0.0, []
+    per_point = []
     for values in zip(*[g.ravel() for g in grids]):
         kw = dict(zip(factors, (float(v) for v in values)))
         pb = base_law.stress(strain, **kw)
         pf = fine_law.stress(strain, **kw)
         rel = float(np.max(np.abs(pf - pb) / np.abs(pb)))
         per_point.append(rel)
-        worst = max(worst, rel)
-    return {"max_relative_difference": worst, "per_point": per_point,
+    return {"max_relative_difference": max(per_point), "per_point": per_point,
             "cv_rms": [base_law.cross_validation["rms_relative_error"],
                        fine_law.cross_validation["rms_relative_error"]]}
 
