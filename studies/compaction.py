@@ -94,6 +94,11 @@ def main(argv=None):
                     help="a sizing belt of this thickness [m] and modulus [Pa] (default: "
                          "none, a dry tow as Gutowski's)")
     args = ap.parse_args(argv)
+    from multiscale_tow import SceneError
+    try:
+        scene(0, coating=args.coating)
+    except SceneError as exc:
+        ap.error(str(exc))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     vf_grid = np.linspace(0.52, 0.72, 41)

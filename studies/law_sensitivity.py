@@ -60,6 +60,9 @@ def compare_cubes(base, fine):
     if len(ia) < 2:
         raise ValueError("the two cubes share fewer than two strains")
     factors = [d for d in base.force.dims if d not in ("replicate", "strain")]
+    if sorted(base.force.dims) != sorted(fine.force.dims):
+        raise ValueError(f"the cubes have other dimensions: {sorted(base.force.dims)} "
+                         f"against {sorted(fine.force.dims)}")
     fb = base.force.transpose(*factors, "replicate", "strain").values[..., ia]
     ff = fine.force.transpose(*factors, "replicate", "strain").values[..., ib]
     if fb.shape != ff.shape:
@@ -178,7 +181,11 @@ def main(argv=None):
     with xr.open_dataset(base_dir / "cube.nc") as b, xr.open_dataset(fine_dir / "cube.nc") as f:
         if "replicate" not in b.force.dims:
             sys.exit("law_sensitivity: the cubes have no replicate dimension")
-        cubes = compare_cubes(b.load(), f.load())
+        try:
+            cubes = compare_cubes(b.load(), f.load())
+        except ValueError as exc:
+            sys.exit(f"law_sensitivity: {base_dir} and {fine_dir} are not runs of one "
+                     f"design: {exc}")
         laws = compare_laws(Law.from_json(base_dir / "law.json"),
                             Law.from_json(fine_dir / "law.json"), b)
     n = cubes["replicates"]

@@ -26,3 +26,12 @@ def test_the_scene_is_dry_unless_a_coating_is_given():
     coated = mod.scene(2, coating=(0.5e-6, 3e9))
     assert coated.coating.thickness == 0.5e-6 and coated.coating.modulus == 3e9
     assert coated.replace({"coating.thickness": 0.0, "coating.modulus": dry.coating.modulus}) == dry
+
+
+def test_a_bad_coating_is_refused_in_one_line(capsys):
+    import pytest
+    mod = _module()
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--coating", "-1", "3e9", "--out", "unused"])
+    assert exc.value.code == 2
+    assert "coating.thickness = -1.0 is out of range" in capsys.readouterr().err

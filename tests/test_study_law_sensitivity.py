@@ -140,3 +140,10 @@ def test_folders_without_runs_are_refused(tmp_path):
     mod = _module()
     with pytest.raises(SystemExit, match="no cube.nc"):
         mod.main([str(tmp_path), str(tmp_path)])
+
+
+def test_cubes_of_other_designs_are_refused():
+    mod = _module()
+    with pytest.raises(ValueError, match="other dimensions"):
+        mod.compare_cubes(_cube([[[0.0, 1.0]]], [0.0, 0.1]),
+                          _cube([[[0.0, 1.0]]], [0.0, 0.1]).rename(aspect_ratio="other"))
