@@ -283,10 +283,6 @@ class Scene:
             if mu > 0 and self.contact.tangential_stiffness_ratio <= 0:
                 raise SceneError(f"contact.{key} = {mu} needs a stick stiffness: set "
                                  "contact.tangential_stiffness_ratio > 0")
-            if mu > 0 and self.solver.method != "newton":
-                raise SceneError(f"contact.{key} = {mu}: friction dissipates energy, so "
-                                 "solver.method must be 'newton' (not an energy "
-                                 "minimisation)")
         self._validate_waviness()
         nu_t = self.fiber.transverse_poisson_ratio
         if nu_t >= 0.5:

@@ -16,6 +16,19 @@ that the spring holds exactly ``μN``, the plastic slip's dissipation ``|f| |Δs
 they are (no tangential force in the increment a contact closes in: a lag of one
 increment, which vanishes as the increments shrink).
 
+A contact is a pair whose contact law pushes (compressive normal force): for the line
+contacts a centre distance below d, for the wavy-fibre law below d plus its free
+height, where the fibres touch at their crossings and bend between them.
+
+**Energy descent with friction** (:meth:`FrictionState.freeze`). With the normal forces
+held at their values in a given state, the return mapping is the gradient of a convex
+potential, ``ψ(g) = f g − f²/(2 k_t)`` (``½ k_t g²`` in stick, ``L|g| − L²/(2 k_t)`` in
+slip, ``L = μN``), with the symmetric tangent ``k_t τ⊗τ`` (stick) or 0 (slip). The
+solver descends that potential, then updates the normal forces and descends again
+until the residual with the live normal forces passes the tolerance (a fixed point on
+the slip limits, as for Tresca friction). At the fixed point the state is the
+increment's exact Coulomb equilibrium.
+
 Friction with the symmetry planes is nil by construction: a filament and its own
 mirror image never move tangentially relative to each other.
 
@@ -30,7 +43,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["coulomb", "FrictionState", "PlateFriction"]
+__all__ = ["coulomb", "frozen_potential", "FrictionState", "PlateFriction"]
 
 
 def coulomb(g, normal, mu, k_t):
@@ -54,6 +67,25 @@ def coulomb(g, normal, mu, k_t):
     return f, slip, df_dg, df_dN
 
 
+def frozen_potential(f, g, k_t):
+    """The potential ψ of the return mapping at frozen slip limits, per entry.
+
+    ``f`` the force of :func:`coulomb` at the gap ``g``: ``ψ = f g − f²/(2 k_t)``,
+    whose derivative in ``g`` is ``f`` while the limit ``μN`` is held fixed.
+
+    >>> k_t, g = 1e9, np.array([1e-9, 1e-6])
+    >>> f = coulomb(g, np.array([100.0, 100.0]), 0.1, k_t)[0]
+    >>> frozen_potential(f, g, k_t).tolist()       # ½ k g² (stick), L|g| − L²/2k (slip)
+    [5e-10, 9.95e-06]
+    """
+    return f * g - 0.5 * f * f / k_t
+
+
+def _stored(f, g, k_t, frozen):
+    """Energy of the springs: the elastic part, or the frozen potential."""
+    return frozen_potential(f, g, k_t) if frozen else 0.5 * f * f / k_t
+
+
 class FrictionState:
     """History of the frictional contacts of one solve (sorted by pair key)."""
 
@@ -67,6 +99,20 @@ class FrictionState:
         self.dissipation = 0.0          # J/m of the modelled part, cumulative
         self.sticking = 0
         self.slipping = 0
+        self.frozen = None              # normal forces held fixed (one per entry), or None
+
+    def freeze(self, pairs, x):
+        """Hold each history entry's normal force at its value in ``x`` (energy descent):
+        the forces are then the gradient of the frozen potential, the tangent symmetric."""
+        frozen = np.zeros(len(self.keys))
+        idx, hist = self._match(pairs)
+        if idx.size:
+            frozen[hist] = -self.model.pair_terms(pairs.take(idx), x, energy=False)[3]
+        self.frozen = frozen
+
+    def thaw(self):
+        """Back to the live normal forces."""
+        self.frozen = None
 
     def _eligible(self, pairs):
         """Pairs that can carry friction: all but those with the sizing bond's spring."""
@@ -91,8 +137,10 @@ class FrictionState:
         r, s, _, dphi, ddphi = self.model.pair_terms(sub, x, energy=False)
         tau, a = self.tau[hist], self.anchor[hist]
         g = np.einsum("ij,ij->i", r - a, tau)
-        normal = -dphi
+        normal = -dphi if self.frozen is None else self.frozen[hist]
         f, slip, df_dg, df_dN = coulomb(g, normal, self.mu, self.k_t)
+        if self.frozen is not None:
+            df_dN = np.zeros_like(df_dN)
         return sub, r, s, ddphi, tau, g, normal, f, slip, df_dg, df_dN
 
     def block(self, pairs, x, tangent=True):
@@ -110,7 +158,7 @@ class FrictionState:
             dN = (-ddphi)[:, None] * rhat                     # ∂N/∂r
             row = df_dg[:, None] * tau + df_dN[:, None] * dN  # ∂f/∂r
             kmat = w[:, None, None] * tau[:, :, None] * row[:, None, :]
-        stored = float(np.dot(w, 0.5 * f * f / self.k_t))
+        stored = float(np.add.reduce(w * _stored(f, g, self.k_t, self.frozen is not None)))
         return sub, force, kmat, stored, bool(slip.any())
 
     def commit(self, pairs, x):
@@ -122,7 +170,7 @@ class FrictionState:
         n_slip = n_stick = 0
         if idx.size:
             sub, r, s, ddphi, tau, g, normal, f, slip, *_ = self._evaluate(pairs, x, idx, hist)
-            closed = s < model.d
+            closed = normal > 0          # the contact law still pushes
             # plastic slip increment and its dissipation
             dslip = g - f / self.k_t
             diss = float(np.dot(sub.w, np.abs(f) * np.abs(dslip)))
@@ -133,10 +181,9 @@ class FrictionState:
             keep_t.append(tau[closed])
             n_slip = float(np.sum(sub.w[slip & closed]))      # weighted: modelled share
             n_stick = float(np.sum(sub.w[~slip & closed]))
-        # new contacts: closed, not bonded, without history
-        r_all = pairs.sj * x[pairs.j] - x[pairs.i]
-        s_all = np.linalg.norm(r_all, axis=1)
-        new = self._eligible(pairs) & (s_all < model.d)
+        # new contacts: pushing, not bonded, without history
+        r_all, s_all, _, dphi_all = model.pair_terms(pairs, x, energy=False)[:4]
+        new = self._eligible(pairs) & (dphi_all < 0)
         new[idx] = False
         if new.any():
             keys = pairs.keys(model.n)[new]
@@ -168,16 +215,34 @@ class PlateFriction:
         self.dissipation = 0.0
         self.sticking = 0
         self.slipping = 0
+        self.frozen = None           # plate reactions held fixed (per filament), or None
+
+    def freeze(self, g_internal, held, normal_sign):
+        """Hold the plate reactions at their values for the internal force ``g_internal``."""
+        self.frozen = normal_sign * g_internal[1::2] * held
+
+    def thaw(self):
+        self.frozen = None
 
     def forces(self, x, g, held, normal_sign):
         """Per held filament (index array): (index, f, slip, df_dg, df_dN)."""
         idx = np.flatnonzero(held & np.isfinite(self.anchor))
         if idx.size == 0:
             return None
-        normal = normal_sign[idx] * g[2 * idx + 1]
-        f, slip, df_dg, df_dN = coulomb(x[idx, 0] - self.anchor[idx], normal, self.mu,
-                                        self.k_t)
+        if self.frozen is None:
+            normal = normal_sign[idx] * g[2 * idx + 1]
+        else:
+            normal = self.frozen[idx]
+        gap = x[idx, 0] - self.anchor[idx]
+        f, slip, df_dg, df_dN = coulomb(gap, normal, self.mu, self.k_t)
+        if self.frozen is not None:
+            df_dN = np.zeros_like(df_dN)
         return idx, f, slip, df_dg, df_dN, normal
+
+    def stored(self, x, f, idx):
+        """Energy of the held filaments' springs (the frozen potential when frozen)."""
+        gap = x[idx, 0] - self.anchor[idx]
+        return float(np.add.reduce(_stored(f, gap, self.k_t, self.frozen is not None)))
 
     def commit(self, x, g_internal, held, normal_sign, weights):
         """After a converged increment: move slipping anchors, anchor new filaments."""

@@ -340,13 +340,25 @@ class Model:
         return energy, g, trip
 
     # -- homogenised output ------------------------------------------------------
-    def virial(self, x, pairs, rods, window=None):
+    def virial(self, x, pairs, rods, window=None, friction=None):
         """Σ (dE/dr) ⊗ r over all interactions [N]: (xx, yy, xy sym.); tension positive.
 
         ``window`` (one weight per modelled filament) restricts the sum to a region:
         each end of an interaction carries half of it, weighted by its filament's
-        window value (a per-particle Love-Weber sum).
+        window value (a per-particle Love-Weber sum). ``friction`` (a
+        :class:`.friction.FrictionState`) adds its contacts' tangential forces.
         """
+        out = self._virial(x, pairs, rods, window)
+        fb = friction.block(pairs, x, tangent=False) if friction is not None else None
+        if fb is not None:
+            sub, force = fb[0], fb[1]
+            r = sub.sj * x[sub.j] - x[sub.i]
+            # force is w f τ; the window takes the weights' place
+            w = np.where(sub.w > 0, sub.w, 1.0)
+            out += _dyad((self._weights(sub, window) / w)[:, None] * force, r)
+        return out
+
+    def _virial(self, x, pairs, rods, window):
         out = np.zeros(3)
         # the per-pair terms of the last state asked for are kept: the outputs of an
         # increment take the tow's and the core's virial of the same state

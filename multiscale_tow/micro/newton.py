@@ -59,19 +59,25 @@ eigenvalues of K on the free dofs; at every converged state that count is report
 A tangent that is not symmetric (slipping friction) always goes to SuperLU's LU; a
 zero pivot in qdldl falls back to SuperLU too.
 
+A problem whose forces are a potential's gradient only while some of its parameters
+are held fixed (Coulomb friction: the slip limits μN) supplies ``freeze(u)`` and
+``thaw()``; :func:`frozen_descent` then descends with them frozen at the current state,
+updates them and descends again until the residual with the live parameters passes
+(a fixed point).
+
 An increment whose Newton iteration fails is retried with half the load step, up to
 ``max_cutbacks`` halvings; after that the path stops with a message and everything
 computed so far is kept.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-__all__ = ["NewtonOptions", "StepReport", "newton", "inertia"]
+__all__ = ["NewtonOptions", "StepReport", "newton", "frozen_descent", "inertia"]
 
 
 @dataclass(frozen=True)
@@ -265,13 +271,14 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     symmetric = getattr(problem, "symmetric", True)
     need_energy = opts.method == "minimise"
     evaluate = problem.evaluate
-    if getattr(problem, "symmetric", False):
+    # a problem whose symmetric tangent also comes as its upper triangle says so
+    upper = getattr(problem, "upper", getattr(problem, "symmetric", False))
+    if upper:
         # the upper triangle is all the LDLᵀ needs (SuperLU gets the whole matrix)
         def evaluate(v, energy=True):
             return problem.evaluate(v, energy=energy, upper=True)
     # (the projection is of the upper-triangle path only: a problem that says so)
-    project = (getattr(problem, "projected_tangent", None)
-               if getattr(problem, "symmetric", False) else None)
+    project = getattr(problem, "projected_tangent", None) if upper else None
     energy, g, K = evaluate(u, energy=need_energy)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
@@ -370,3 +377,41 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     return StepReport(False, opts.max_iterations, res,
                       f"no convergence in {opts.max_iterations} Newton iterations "
                       f"(residual {res:.3g} of the force scale)")
+
+
+def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepReport:
+    """Energy descent for a problem that is a potential's only with its state-dependent
+    parameters frozen (``problem.freeze(u)`` / ``problem.thaw()``): descend with them
+    frozen at ``u``, refreeze at the result, and repeat until the residual with the live
+    parameters passes ``opts.tolerance`` (at most ``passes`` times; every pass's
+    iterations count against ``opts.max_iterations``). ``converged`` is set only by
+    that live test.
+    """
+    used, res = 0, np.inf
+    rep = None
+    for _ in range(passes):
+        problem.freeze(u)
+        try:
+            rep = newton(problem, u, replace(opts, max_iterations=max(
+                opts.max_iterations - used, 1)))
+        finally:
+            problem.thaw()
+        used += rep.iterations
+        if not rep.converged:
+            rep.iterations = used
+            return rep
+        g = problem.gradient(u)
+        if problem.update_constraints(u, g, release=True):
+            continue                    # the active set changed: another pass
+        free = problem.free
+        scale = max(float(np.max(np.abs(g))) if g.size else 0.0, problem.force_floor)
+        res_abs = float(np.max(np.abs(np.where(free, g, 0.0)))) if g.size else 0.0
+        res = res_abs / scale
+        if res <= opts.tolerance or res_abs <= problem.force_floor:
+            rep.iterations, rep.residual = used, res
+            return rep
+        if used >= opts.max_iterations:
+            break
+    return StepReport(False, used, res, "the friction forces did not settle: the "
+                      f"residual with the live normal forces is {res:.3g} of the force "
+                      f"scale after {used} descent iterations")

@@ -69,10 +69,40 @@ class PlateProblem:
         self.friction = FrictionState(model, mu) if mu > 0 else None
         mu_p = model.scene.contact.plate_friction
         self.plate_friction = PlateFriction(model, mu_p) if mu_p > 0 else None
-        # slipping friction makes the tangent non-symmetric: LU, not LDLᵀ
+        # slipping friction makes the tangent non-symmetric: LU, not LDLᵀ (unless
+        # frozen, below); the upper-triangle assembly is the frictionless one
         self.symmetric = self.friction is None and self.plate_friction is None
         self._search_at = None
         self._pairs = None
+
+    @property
+    def frictionless(self):
+        return self.friction is None and self.plate_friction is None
+
+    @property
+    def upper(self):
+        """The tangent comes as its upper triangle (``evaluate(upper=True)``)."""
+        return self.symmetric and self.frictionless
+
+    # -- friction at frozen normal forces (energy descent) --------------------------
+    def freeze(self, u):
+        """Hold friction's normal forces at their values in ``u``: the forces are then
+        a potential's gradient and the tangent symmetric (:mod:`.friction`)."""
+        x = u.reshape(-1, 2)
+        if self.friction is not None:
+            self.friction.freeze(self.pairs(x), x)
+        if self.plate_friction is not None:
+            self.plate_friction.thaw()
+            self.plate_friction.freeze(self.gradient(u, plate=False), self._held(),
+                                       self._normal_sign())
+        self.symmetric = True
+
+    def thaw(self):
+        """Back to the live normal forces (and the non-symmetric tangent)."""
+        for fr in (self.friction, self.plate_friction):
+            if fr is not None:
+                fr.thaw()
+        self.symmetric = self.frictionless
 
     # -- load and constraints -----------------------------------------------------
     def set_strain(self, strain):
@@ -200,7 +230,7 @@ class PlateProblem:
         if self.plate_friction is not None:
             out = self._plate(x, self.gradient(u, plate=False))
             if out is not None:
-                e += float(np.sum(0.5 * out[1] ** 2 / self.plate_friction.k_t))
+                e += self.plate_friction.stored(x, out[1], out[0])
         return e
 
     def evaluate(self, u, energy=True, upper=False):
@@ -214,7 +244,7 @@ class PlateProblem:
         in its own order (``ordering``), which the LDLᵀ factoriser takes as it is;
         the same matrix to round-off (tested), 4-5 times faster at 12K filaments.
         """
-        if upper and self.symmetric:
+        if upper and self.symmetric and self.frictionless:
             return self._evaluate_symmetric(u, energy)
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
@@ -231,7 +261,7 @@ class PlateProblem:
             return e, g, K
         idx, f, slip, df_dg, df_dN, _ = out
         if energy and e is not None:
-            e += float(np.sum(0.5 * f ** 2 / self.plate_friction.k_t))
+            e += self.plate_friction.stored(x, f, idx)
         g = g.copy()
         g[2 * idx] += f
         # tangent, in the pattern's order: stick k_t on the x dof; slip: the row of
@@ -293,7 +323,7 @@ class PlateProblem:
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
         key = getattr(self, "_sym_key", (None, None))
-        if self.symmetric and key[0] is pairs and key[1] is self.rods:
+        if self.frictionless and key[0] is pairs and key[1] is self.rods:
             # the line search's merit: the same sums as below, without the blocks
             _, sets = self.model.sym_terms(x, pairs, self.rods, tangent=False,
                                            energy=False, bonded_first=True)

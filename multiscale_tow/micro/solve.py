@@ -20,7 +20,7 @@ import numpy as np
 from .. import packing
 from ..scene import Scene
 from .model import Model, build_model
-from .newton import NewtonOptions, newton
+from .newton import NewtonOptions, frozen_descent, newton
 from .problem import PlateProblem
 from .result import DatasetParts, make_parts
 
@@ -129,7 +129,11 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                 # stop the descent as soon as it falls below the stable path's energy
                 run_opts = replace(opts, energy_floor=_energy_floor(
                     model, prob, state_done, snap_tol, state_before))
-            rep = newton(prob, u, run_opts)
+            if run_opts.method == "minimise" and not prob.frictionless:
+                # descent at frozen normal forces, refrozen until they settle
+                rep = frozen_descent(prob, u, run_opts)
+            else:
+                rep = newton(prob, u, run_opts)
             iters += rep.iterations
             # energy, plate force and thickness of the converged state: the snap test
             # below and the bookkeeping of an accepted step use the same evaluation
@@ -347,8 +351,9 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     x = u.reshape(-1, 2)
     d = model.d
     pairs = prob.pairs(x)
-    # one pass for the energy and the gradient (the reactions)
-    energy, blocks = model.element_terms(x, pairs, prob.rods, tangent=False)
+    # one pass for the energy and the gradient (the reactions, friction's included)
+    energy, blocks = model.element_terms(x, pairs, prob.rods, tangent=False,
+                                         friction=prob.friction)
     g = model.gradient(blocks).reshape(-1, 2)
     rec = {}                      # the outputs of the increment, by variable name
     share = 4.0 if model.quarter else 1.0     # modelled share of the full tow
@@ -365,10 +370,15 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     rec["thickness"], rec["width"] = thickness, width
     area = packing.envelope_area(width, thickness, model.scene.tow.shape)
     rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
-    r, s, *_ = model.pair_terms(pairs, x, energy=False)
-    touching = s < d * (1 - 1e-9)        # not round-off touching of the lattice
+    r, s, _, dphi = model.pair_terms(pairs, x, energy=False)[:4]
+    if model.wavy is not None:
+        # the fibres' crossings bear: the law pushes (above the round-off of a pair
+        # at rest, ~1e-19 N/m)
+        touching = dphi < -1e-9 * model.wavy.k_rest * model.wavy.height
+    else:
+        touching = s < d * (1 - 1e-9)    # not round-off touching of the lattice
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
-    vir = model.virial(x, pairs, prob.rods)
+    vir = model.virial(x, pairs, prob.rods, friction=prob.friction)
     # the plate contacts' branch (contact point at the plate), as in the core below
     # with window 1 everywhere: by equilibrium, stress_yy · area = −F · thickness
     g_y, top, bot = g[:, 1], prob.on_top, prob.on_bottom
@@ -380,7 +390,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     # its plate contacts are included (contact point at the plate)
     h = core_half_width(model)
     win = model.core_window(h)
-    core = model.virial(x, pairs, prob.rods, window=win)
+    core = model.virial(x, pairs, prob.rods, window=win, friction=prob.friction)
     top = prob.on_top
     core[1] += float(np.sum(win[top] * g[top, 1] * (prob.top - x[top, 1])))
     if model.quarter:
@@ -502,11 +512,10 @@ DESCENT_ITERATIONS = 400
 def _switch_method(prob, opts, tried=()):
     """True when one method failed an increment on a disordered packing (random, from a
     file, or wavy contacts) and the other (Newton's method or energy descent) has not
-    tried it yet. Not with friction (it dissipates: no energy to descend), and not on a
+    tried it yet (with friction the descent is :func:`.newton.frozen_descent`); not on a
     lattice, where a failure is the paper's mechanism and must stay visible."""
     other = "minimise" if opts.method == "newton" else "newton"
-    return (_disordered(prob.model.scene) and other not in tried
-            and prob.friction is None and prob.plate_friction is None)
+    return _disordered(prob.model.scene) and other not in tried
 
 
 def _other_method(scene, opts, tried, n, switched, methods):

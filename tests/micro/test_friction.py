@@ -212,14 +212,93 @@ def test_friction_free_run_is_the_frictionless_solver(random_tow, monkeypatch):
     assert not np.allclose(a.force.values, c.force.values, rtol=1e-7)  # friction acts
 
 
-def test_friction_needs_a_stick_stiffness_and_newton():
+def test_friction_needs_a_stick_stiffness():
     with pytest.raises(SceneError, match="tangential_stiffness_ratio"):
         mt.Scene.paper().replace({"contact.friction": 0.2,
                                   "contact.tangential_stiffness_ratio": 0.0})
-    with pytest.raises(SceneError, match="newton"):
-        mt.Scene.paper().replace({"contact.friction": 0.2, "solver.method": "minimise"})
     with pytest.raises(SceneError, match="contact.friction"):
         mt.Scene.paper().replace({"contact.friction": -0.1})
+
+
+@pytest.mark.parametrize("shift_factor", [0.5, 3.0])     # stick, slip
+def test_frozen_friction_is_a_potential_with_a_symmetric_tangent(shift_factor):
+    """With the normal forces frozen, the friction force is the gradient of the frozen
+    potential ψ = f g − f²/(2 k_t) and its tangent is that gradient's derivative (by
+    central differences of the energy and of the force), symmetric in slip too."""
+    model = _pair_model(mu=0.3)
+    state = FrictionState(model, 0.3)
+    overlap = 1e-3 * D
+    x, pairs, _ = _pushed(model, state, overlap, 0.0)
+    state.commit(pairs, x)
+    shift = shift_factor * 0.3 * model.k * overlap / model.k_t
+    x = np.array([[0.0, 0.0], [D - overlap, shift]])
+    pairs = model.candidates(x, 1.5 * D)
+    state.freeze(pairs, x)
+    assert state.frozen[0] == pytest.approx(_normal(model, overlap, shift), rel=1e-12)
+
+    def terms(xp):
+        e, blocks = model.element_terms(xp, pairs, model.rods, friction=state)
+        return e, model.gradient(blocks), blocks
+
+    e0, g0, blocks = terms(x)
+    rows = np.concatenate([np.repeat(b[0], 4, axis=1).ravel() for b in blocks])
+    cols = np.concatenate([np.tile(b[0], (1, 4)).ravel() for b in blocks])
+    vals = np.concatenate([b[2].ravel() for b in blocks])
+    K = sp.coo_matrix((vals, (rows, cols)), shape=(4, 4)).toarray()
+    h = 1e-6 * overlap
+    g_fd, K_fd = np.zeros(4), np.zeros((4, 4))
+    for i in range(4):
+        for sgn in (1, -1):
+            xp = x.ravel().copy()
+            xp[i] += sgn * h
+            e, g, _ = terms(xp.reshape(-1, 2))
+            g_fd[i] += sgn * e / (2 * h)
+            K_fd[:, i] += sgn * g / (2 * h)
+    np.testing.assert_allclose(g0, g_fd, atol=1e-6 * np.abs(g0).max())
+    np.testing.assert_allclose(K, K_fd, atol=1e-6 * np.abs(K_fd).max())
+    np.testing.assert_allclose(K, K.T, atol=1e-12 * np.abs(K).max())
+    # the frozen force is the live one at the state it was frozen in
+    state.thaw()
+    _, g_live, _ = terms(x)
+    np.testing.assert_allclose(g0, g_live, rtol=1e-12, atol=1e-12 * np.abs(g0).max())
+
+
+@pytest.mark.parametrize("sizing_bond", [False, True])
+def test_descent_with_friction_reaches_newtons_equilibrium(random_tow, sizing_bond):
+    """Energy descent at frozen normal forces, refrozen until they settle, ends where
+    Newton's method on the live (non-symmetric) problem ends: the literal lattice held
+    by friction alone, and a random tow."""
+    if sizing_bond:
+        scene = random_tow.replace({"contact.friction": 0.3, "loading.increments": 10})
+    else:
+        scene = mt.Scene.paper().replace({"tow.semi_axes": [0.2e-3, 0.05e-3],
+                                          "loading.increments": 10,
+                                          "contact.sizing_bond": False,
+                                          "contact.friction": 0.3})
+    # a tight tolerance: the slips of the few frictional contacts are resolved only
+    # to the residual's tolerance of the whole tow's force scale (measured at 1e-5:
+    # forces 1.4e-4 apart, dissipations 10 %; at 1e-8: 5e-10 and 4e-6)
+    scene = scene.replace({"solver.tolerance": 1e-8})
+    runs = {m: mt.solve(scene.replace({"solver.method": m})) for m in ("newton", "minimise")}
+    for ds in runs.values():
+        assert ds.attrs["status"] == "completed", ds.attrs["message"]
+        assert ds.slipping_contacts.values.max() > 0
+    a, b = runs["newton"], runs["minimise"]
+    scale = float(np.abs(a.force).max())
+    assert np.abs(a.force - b.force).max() < 1e-6 * scale
+    assert a.friction_dissipation[-1] > 0
+    np.testing.assert_allclose(b.friction_dissipation[-1], a.friction_dissipation[-1],
+                               rtol=1e-3)
+
+
+def test_plate_reactions_balance_with_friction(random_tow):
+    """Top and bottom plate forces are equal at every converged increment of a full tow
+    with friction: the outputs take the friction forces into the reactions."""
+    ds = mt.solve(random_tow.replace({"contact.friction": 0.3, "loading.increments": 10}))
+    assert ds.slipping_contacts.values.max() > 0
+    scale = float(ds.force.max())
+    # to the residual tolerance (1e-5 of the force scale)
+    assert float(np.abs(ds.force - ds.bottom_force).max()) < 1e-4 * scale
 
 
 def test_friction_alone_carries_the_literal_lattice():

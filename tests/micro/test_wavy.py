@@ -251,3 +251,33 @@ def test_a_free_random_tow_completes_a_30_percent_compaction():
     assert ds.volume_fraction.values[-1] > 0.7 > ds.volume_fraction.values[0] + 0.15
     f = ds.force.values
     assert f[-1] > 10 * f[5] > 0                       # it stiffens as it compacts
+
+
+def test_a_dry_wavy_tow_with_friction_completes_a_30_percent_compaction():
+    """Coulomb friction at the fibres' crossings (contact.friction = 0.2) on a dry random
+    wavy tow in a die, to 30 %. Newton's method stalls on such packings (session 7: all
+    three seeds of the compaction study stopped at 6–14 %, "did not converge"); energy
+    descent at frozen normal forces, refrozen until they settle, completes every
+    increment. Friction acts where the wavy law pushes (above d, where the line
+    contact's s < d never comes), it dissipates, and the plate reactions balance."""
+    from tests.conftest import load_study
+    scene = load_study("compaction").scene(0, semi_axes=(0.1e-3, 0.04e-3)).replace(
+        {"contact.friction": 0.2})
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ds = solve(scene)
+    assert ds.attrs["status"] == "completed", ds.attrs["message"]
+    assert (ds.converged.values == 1).all()
+    assert "minimise" in ds.attrs["method_switches"]        # the switch is recorded
+    assert ds.volume_fraction.values[-1] > 0.7
+    contacts = ds.contacts.values
+    frictional = ds.sticking_contacts.values + ds.slipping_contacts.values
+    assert contacts[-1] > contacts[1] > 0                 # pushing pairs, not s < d
+    assert frictional[-1] > 0 and ds.slipping_contacts.values.max() > 0
+    assert np.all(frictional <= contacts)
+    diss = ds.friction_dissipation.values
+    assert np.all(np.diff(diss) >= 0) and diss[-1] > 0
+    f = ds.force.values
+    assert np.abs(f - ds.bottom_force.values).max() < 1e-4 * f.max()
+    assert f[-1] > 10 * f[5] > 0
