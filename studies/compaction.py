@@ -9,10 +9,11 @@ Va = 0.80–0.83, Toll's power law p ∝ Vf^n (n = 5–15) through Gutowski's mi
 at Vf 0.60, and the seed's rigid-disc model on the same packings.
 
     python studies/compaction.py [--seeds 3] [--out studies/out/compaction]
-        [--coating THICKNESS MODULUS]
+        [--coating THICKNESS MODULUS] [--friction MU]
 
 ``--coating`` gives the tows a sizing belt (the main job's design has one), to see
-what the belt adds to the dry bundle that Gutowski's law describes.
+what the belt adds to the dry bundle that Gutowski's law describes. ``--friction``
+gives the filaments Coulomb friction μ at their contacts (both models; default 0).
 
 Prints the table of the README and writes ``compaction.nc`` and ``compaction.png``.
 """
@@ -47,16 +48,18 @@ def toll(vf, n, vf_ref=0.60):
 
 
 def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30,
-          lateral="die", shape="rectangle", coating=None):
+          lateral="die", shape="rectangle", coating=None, friction=0.0):
     """The compaction scene of one packing seed; ``coating = (thickness [m], modulus
-    [Pa])`` gives it a sizing belt (dry, none, by default)."""
+    [Pa])`` gives it a sizing belt (dry, none, by default), ``friction`` Coulomb μ
+    between the filaments (0, frictionless, by default)."""
     from multiscale_tow import Scene
     changes = {"tow.fiber_diameter": D, "tow.semi_axes": list(semi_axes),
                "tow.packing": "random", "tow.volume_fraction": V0, "tow.seed": seed,
                "tow.symmetry": "full", "tow.shape": shape, "fiber.modulus": E, "fiber.poisson_ratio": NU,
                "coating.thickness": 0.0 if coating is None else coating[0],
                "loading.lateral": lateral,
-               "loading.final_strain": final_strain, "loading.increments": increments}
+               "loading.final_strain": final_strain, "loading.increments": increments,
+               "contact.friction": friction}
     if coating is not None:
         changes["coating.modulus"] = coating[1]
     if law == "wavy":
@@ -93,10 +96,12 @@ def main(argv=None):
                     metavar=("THICKNESS", "MODULUS"),
                     help="a sizing belt of this thickness [m] and modulus [Pa] (default: "
                          "none, a dry tow as Gutowski's)")
+    ap.add_argument("--friction", type=float, default=0.0, metavar="MU",
+                    help="Coulomb friction between the filaments (default 0)")
     args = ap.parse_args(argv)
     from multiscale_tow import SceneError
     try:
-        scene(0, coating=args.coating)
+        scene(0, coating=args.coating, friction=args.friction)
     except SceneError as exc:
         ap.error(str(exc))
     out = Path(args.out)
@@ -111,7 +116,8 @@ def main(argv=None):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ds = solve(scene(seed, law, increments=args.increments,
-                                 coating=args.coating), progress=False)
+                                 coating=args.coating, friction=args.friction),
+                           progress=False)
             wall = time.perf_counter() - t0
             reached = float(np.nanmax(np.where(ds.converged.values.astype(bool),
                                                ds.volume_fraction.values, np.nan)))
@@ -132,7 +138,8 @@ def main(argv=None):
         attrs={"waviness_height": HEIGHT, "waviness_span": BETA * HEIGHT,
                "fiber_diameter": D, "fiber_modulus": E, "V0": V0,
                "coating_thickness": args.coating[0] if args.coating else 0.0,
-               "coating_modulus": args.coating[1] if args.coating else 0.0})
+               "coating_modulus": args.coating[1] if args.coating else 0.0,
+               "friction": args.friction})
     table.to_netcdf(out / "compaction.nc")
     print()
     print("| Vf | rigid discs (seed model) | wavy model (mean of seeds; min–max) | "
@@ -157,6 +164,8 @@ def main(argv=None):
           f"curve (Vf 0.55–0.71) by its Va alone: Va = {va:.3f} (AS4: 0.80–0.83)")
     what = ("dry AS4 tow" if not args.coating else
             f"AS4 tow, {args.coating[0] * 1e6:g} µm / {args.coating[1] / 1e9:g} GPa belt")
+    if args.friction:
+        what += f", friction μ = {args.friction:g}"
     _plot(vf_grid, rows, out / "compaction.png", what)
     print(f"\nwrote {out / 'compaction.nc'} and {out / 'compaction.png'}")
     return table

@@ -35,3 +35,16 @@ def test_a_bad_coating_is_refused_in_one_line(capsys):
         mod.main(["--coating", "-1", "3e9", "--out", "unused"])
     assert exc.value.code == 2
     assert "coating.thickness = -1.0 is out of range" in capsys.readouterr().err
+
+
+def test_friction_is_off_unless_given_and_a_bad_one_is_refused(capsys):
+    import pytest
+    mod = _module()
+    assert mod.scene(1).contact.friction == 0.0
+    rough = mod.scene(1, friction=0.2)
+    assert rough.contact.friction == 0.2
+    assert rough.replace({"contact.friction": 0.0}) == mod.scene(1)
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--friction", "-0.2", "--out", "unused"])
+    assert exc.value.code == 2
+    assert "contact.friction" in capsys.readouterr().err

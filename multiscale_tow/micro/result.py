@@ -32,7 +32,8 @@ VARIABLES = {
                      "mirror plate in the quarter model)", float),
     "max_coating_stress": ("Pa", "maximum tensile stress in the coating belt", float),
     "max_coating_strain": ("1", "maximum Green strain in the coating belt", float),
-    "contacts": ("1", "filament-filament contacts in the full tow", np.int32),
+    "contacts": ("1", "filament-filament contacts in the full tow (pairs closer than d; "
+                 "wavy law: pairs its law pushes)", np.int32),
     "plate_contacts": ("1", "filaments touching the top plate, full tow", np.int32),
     "converged": ("1", "increment converged (1) or not (0)", np.int8),
     "newton_iterations": ("1", "Newton iterations of the increment, sub-steps included", np.int32),

@@ -385,6 +385,13 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     vir[1] += float(np.sum(g_y[top] * (prob.top - x[top, 1])))
     if not model.quarter:
         vir[1] -= float(np.sum(g_y[bot] * (x[bot, 1] - prob.bottom)))
+    if prob.die:
+        # the walls' branch likewise (contact point at the wall): in a die
+        # stress_xx · area = −(wall force) · width
+        g_x, right, left = g[:, 0], prob.on_right, prob.on_left
+        vir[0] += float(np.sum(g_x[right] * (prob.right - x[right, 0])))
+        if left.any():
+            vir[0] -= float(np.sum(g_x[left] * (x[left, 0] - prob.left)))
     rec["stress_xx"], rec["stress_yy"], rec["stress_xy"] = vir * share / area
     # the core: a tent window over the central strip, through the whole thickness;
     # its plate contacts are included (contact point at the plate)

@@ -166,6 +166,36 @@ def test_a_die_holds_the_width_and_its_walls_only_push():
     assert prob.die and np.isfinite(prob.left) and prob.on_left.any() and prob.on_right.any()
 
 
+def test_in_a_die_the_lateral_stress_is_the_wall_force_over_the_thickness():
+    """The tow-averaged stress_xx includes the walls' branch (contact point at the
+    wall), as stress_yy includes the plates': by the virial theorem
+    stress_xx · width · thickness = −(wall force) · width. The wall force is summed here
+    from the internal forces of the filaments at the walls, recomputed from the
+    written positions."""
+    from multiscale_tow.micro.model import Pairs, build_model
+    scene = wavy_scene(**{"loading.lateral": "die", "coating.thickness": 0.0,
+                          "tow.shape": "rectangle", "output.fields": ["force", "positions"]})
+    model = build_model(scene)
+    ds = solve(scene, model=model)
+    assert ds.attrs["status"] == "completed", ds.attrs["message"]
+    d = model.d
+    right, left = model.X[:, 0].max() + d / 2, model.X[:, 0].min() - d / 2
+    for n in range(1, ds.sizes["strain"]):
+        x = np.stack([ds.x.values[n], ds.y.values[n]], axis=1)
+        pairs = Pairs.concat([model.bonded,
+                              model.candidates(x, model.interaction_range + 0.5 * d)])
+        _, blocks = model.element_terms(x, pairs, model.rods, tangent=False)
+        g = model.gradient(blocks).reshape(-1, 2)
+        at_right = x[:, 0] + d / 2 >= right - 1e-9 * d
+        at_left = x[:, 0] - d / 2 <= left + 1e-9 * d
+        wall = -float(g[at_right, 0].sum())              # compressive, right wall
+        assert wall == pytest.approx(float(g[at_left, 0].sum()), rel=1e-3)
+        if wall <= 1e-3 * float(ds.force[n]):
+            continue
+        thickness = float(ds.thickness[n])
+        assert float(ds.stress_xx[n]) == pytest.approx(-wall / thickness, rel=1e-3)
+
+
 def test_the_meso_check_refuses_an_elliptical_tow_in_a_die():
     import xarray as xr
     from multiscale_tow.law.fit import Law, Regressors
