@@ -173,7 +173,7 @@ class FrictionState:
             closed = normal > 0          # the contact law still pushes
             # plastic slip increment and its dissipation
             dslip = g - f / self.k_t
-            diss = float(np.dot(sub.w, np.abs(f) * np.abs(dslip)))
+            diss = float(np.add.reduce(sub.w * np.abs(f) * np.abs(dslip)))
             a = self.anchor[hist].copy()
             a[slip] += (dslip[slip])[:, None] * tau[slip]
             keep_keys.append(self.keys[hist][closed])
@@ -252,7 +252,7 @@ class PlateFriction:
         if out is not None:
             idx, f, slip, *_ = out
             dslip = (x[idx, 0] - self.anchor[idx]) - f / self.k_t
-            diss = float(np.dot(weights[idx], np.abs(f) * np.abs(dslip)))
+            diss = float(np.add.reduce(weights[idx] * np.abs(f) * np.abs(dslip)))
             self.anchor[idx[slip]] += dslip[slip]
             self.slipping = float(weights[idx][slip].sum())
             self.sticking = float(weights[idx][~slip].sum())

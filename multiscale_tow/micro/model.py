@@ -192,14 +192,18 @@ class Model:
         slip = np.einsum("ij,ij->i", r - r0, n)
         return n, slip
 
-    def element_terms(self, x, pairs, rods, tangent=True, energy=True, friction=None):
+    def element_terms(self, x, pairs, rods, tangent=True, energy=True, friction=None,
+                      projected=False):
         """Per-element dofs, dE/d(dofs) and d²E/d(dofs)² of every interaction.
 
         Returns (energy or None, blocks) with one block per kind of interaction:
         ``(dofs (E, 4), grad (E, 4), hess (E, 4, 4) or None)``; the element dofs are
-        (x_i, y_i, x_j, y_j) and ``r = s_j x_j − x_i``.
+        (x_i, y_i, x_j, y_j) and ``r = s_j x_j − x_i``. ``projected``: the frictionless
+        elements' stiffness projected as in :meth:`sym_terms` (friction's frozen
+        tangent is positive semidefinite as it is).
         """
-        total, sets = self.sym_terms(x, pairs, rods, tangent=tangent, energy=energy)
+        total, sets = self.sym_terms(x, pairs, rods, tangent=tangent, energy=energy,
+                                     projected=projected)
         sets = [(e, f, _kmat(k3) if k3 is not None else None) for e, f, k3 in sets]
         if friction is not None:
             fb = friction.block(pairs, x, tangent)

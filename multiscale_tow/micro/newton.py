@@ -277,8 +277,9 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         # the upper triangle is all the LDLᵀ needs (SuperLU gets the whole matrix)
         def evaluate(v, energy=True):
             return problem.evaluate(v, energy=energy, upper=True)
-    # (the projection is of the upper-triangle path only: a problem that says so)
-    project = getattr(problem, "projected_tangent", None) if upper else None
+    # (the projection needs a symmetric problem: frictionless, or friction frozen)
+    project = (getattr(problem, "projected_tangent", None)
+               if getattr(problem, "symmetric", False) else None)
     energy, g, K = evaluate(u, energy=need_energy)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
@@ -386,13 +387,42 @@ def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepRep
     parameters passes ``opts.tolerance`` (at most ``passes`` times; every pass's
     iterations count against ``opts.max_iterations``). ``converged`` is set only by
     that live test.
+
+    With ``opts.projected`` the passes step with the projected tangent; where that
+    fails, the step starts again from ``u`` with the shifted tangent alone. Measured on
+    the compaction study's dry AS4 tows with μ = 0.2: the projection halves the wavy
+    tows' time (7.8–10.8 s against 11.7–20.3 s), but the rigid discs of seed 0 stalled
+    with it at 14 % (400 iterations at a residual of 9e-5) and complete without it.
     """
-    used, res = 0, np.inf
+    if not opts.projected:
+        return _frozen_passes(problem, u, opts, passes)
+    start = u.copy()
+    state = problem.save() if hasattr(problem, "save") else None
+    rep = _frozen_passes(problem, u, opts, passes)
+    if rep.converged:
+        return rep
+    u[:] = start
+    if state is not None:
+        problem.restore(state)
+    again = _frozen_passes(problem, u, replace(opts, projected=False), passes)
+    again.iterations += rep.iterations
+    return again
+
+
+def _frozen_passes(problem, u, opts, passes):
+    used = 0
+    res = _live_residual(problem, u)[0]
+    exact = False
     rep = None
     for _ in range(passes):
         problem.freeze(u)
+        # inexact passes: the frozen problem is solved only as far as the live
+        # residual of the last pass asks (a tenth of it), to the tolerance once the
+        # live residual stops halving per pass
+        inner = opts.tolerance if exact else max(opts.tolerance, 0.1 * res)
+        before = res
         try:
-            rep = newton(problem, u, replace(opts, max_iterations=max(
+            rep = newton(problem, u, replace(opts, tolerance=inner, max_iterations=max(
                 opts.max_iterations - used, 1)))
         finally:
             problem.thaw()
@@ -402,11 +432,10 @@ def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepRep
             return rep
         g = problem.gradient(u)
         if problem.update_constraints(u, g, release=True):
+            res = _live_residual(problem, u)[0]
             continue                    # the active set changed: another pass
-        free = problem.free
-        scale = max(float(np.max(np.abs(g))) if g.size else 0.0, problem.force_floor)
-        res_abs = float(np.max(np.abs(np.where(free, g, 0.0)))) if g.size else 0.0
-        res = res_abs / scale
+        res, res_abs = _live_residual(problem, u, g)
+        exact = exact or res > 0.5 * before
         if res <= opts.tolerance or res_abs <= problem.force_floor:
             rep.iterations, rep.residual = used, res
             return rep
@@ -415,3 +444,14 @@ def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepRep
     return StepReport(False, used, res, "the friction forces did not settle: the "
                       f"residual with the live normal forces is {res:.3g} of the force "
                       f"scale after {used} descent iterations")
+
+
+def _live_residual(problem, u, g=None):
+    """(max |free residual| / force scale, max |free residual|) at ``u``."""
+    if g is None:
+        g = problem.gradient(u)
+    if not g.size:
+        return 0.0, 0.0
+    scale = max(float(np.max(np.abs(g))), problem.force_floor)
+    res_abs = float(np.max(np.abs(np.where(problem.free, g, 0.0))))
+    return res_abs / scale, res_abs

@@ -294,8 +294,27 @@ class PlateProblem:
         """The tangent at ``u`` with each element's stiffness projected on the positive
         semidefinite cone (``Model.sym_terms(projected=True)``), as an
         :class:`UpperTangent` in the pattern of :meth:`evaluate` (``upper=True``):
-        energy descent's step where the tangent is indefinite."""
-        return self._sym_tangent(u, False, projected=True)[2]
+        energy descent's step where the tangent is indefinite. With friction frozen
+        (:meth:`freeze`) the whole matrix, friction's stick springs added."""
+        if self.upper:
+            return self._sym_tangent(u, False, projected=True)[2]
+        x = u.reshape(-1, 2)
+        pairs = self.pairs(x)
+        _, blocks = self.model.element_terms(x, pairs, self.rods, energy=False,
+                                             friction=self.friction, projected=True)
+        pattern = self._pattern_for(pairs, blocks)
+        self.ordering = pattern.perm
+        K = pattern.matrix(blocks, self.free, self.stiffness_scale, raw=self.plate_friction is not None)
+        if self.plate_friction is None:
+            return K
+        K, _ = K
+        out = self._plate(x, self.gradient(u, plate=False))
+        if out is None:
+            return K
+        idx, df_dg = out[0], out[3]
+        where = pattern.where
+        S = sp.csc_matrix((df_dg, (where[2 * idx], where[2 * idx])), shape=K.shape)
+        return (K + S).tocsc()
 
     def _sym_tangent(self, u, energy, projected=False):
         x = u.reshape(-1, 2)

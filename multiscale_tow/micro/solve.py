@@ -491,8 +491,7 @@ def loose_packing(model, prob, u):
     scale = float(np.abs(dphi).max()) if dphi.size else 0.0
     if scale <= 0:
         return ("loose packing: no filament pair carries load, the plate presses a pile "
-                "that does not hold together. Raise tow.volume_fraction, add a coating, "
-                "friction (contact.friction) or a die (loading.lateral = 'die')")
+                f"that does not hold together. Raise tow.volume_fraction{_remedies(model, prob)}")
     loaded = np.abs(dphi) > 1e-6 * scale
     counts = (np.bincount(pairs.i[loaded], minlength=model.n)
               + np.bincount(pairs.j[loaded], minlength=model.n))
@@ -505,8 +504,21 @@ def loose_packing(model, prob, u):
     return (f"loose packing: {100 * frac:.0f} % of the filaments carry no load and the "
             f"others have {z:.2f} loaded neighbours each (a rigid network needs about "
             f"{RIGID_COORDINATION:g}), so the tow rearranges instead of following a static "
-            "equilibrium path. Raise tow.volume_fraction (a jammed packing), add a coating, "
-            "friction (contact.friction) or a die (loading.lateral = 'die')")
+            f"equilibrium path. Raise tow.volume_fraction (a jammed packing)"
+            f"{_remedies(model, prob)}")
+
+
+def _remedies(model, prob):
+    """', add a coating, friction … or a die': those of them the scene has not got."""
+    scene = model.scene
+    have = {"a coating": prob.rods.size > 0 or scene.coating.thickness > 0,
+            "friction (contact.friction)": prob.friction is not None,
+            "a die (loading.lateral = 'die')": getattr(prob, "die", False)}
+    missing = [k for k, v in have.items() if not v]
+    if not missing:
+        return ""
+    return ", add " + (missing[0] if len(missing) == 1
+                       else ", ".join(missing[:-1]) + " or " + missing[-1])
 
 
 #: iterations of energy descent when it takes over: a rearranging packing (a snap-through,

@@ -287,8 +287,12 @@ def test_descent_with_friction_reaches_newtons_equilibrium(random_tow, sizing_bo
     scale = float(np.abs(a.force).max())
     assert np.abs(a.force - b.force).max() < 1e-6 * scale
     assert a.friction_dissipation[-1] > 0
+    # the dissipation less closely: a frictional equilibrium need not be unique. On the
+    # random tow, at increment 9 of 10, Newton's method ends with 3 contacts slipping
+    # where the descent has 1 slipping and 1 sticking, at the same plate force to 1e-11
+    # (tolerance 1e-10): 5.7e-7 against 5.0e-7 J/m dissipated in that increment
     np.testing.assert_allclose(b.friction_dissipation[-1], a.friction_dissipation[-1],
-                               rtol=1e-3)
+                               rtol=0.01)
 
 
 def test_plate_reactions_balance_with_friction(random_tow):
@@ -420,3 +424,35 @@ def test_plate_friction_free_run_is_the_frictionless_plate(monkeypatch):
     c = mt.solve(base.replace({"contact.plate_friction": 0.3}))
     with pytest.raises(AssertionError):                     # the comparison can fail
         _compare_physics(a, c)
+
+
+def test_frozen_descent_falls_back_to_the_shifted_tangent(monkeypatch):
+    """Where the projected passes fail, the step starts again from its start with the
+    shifted tangent alone, and its iterations count both attempts."""
+    from multiscale_tow.micro import newton as nw
+    seen = []
+
+    def passes(problem, u, opts, n):
+        seen.append((opts.projected, u.copy()))
+        u += 1.0                                   # each attempt moves the state
+        return nw.StepReport(not opts.projected, 7, 0.0, "stalled" if opts.projected else "")
+
+    class Problem:
+        saved = restored = 0
+
+        def save(self):
+            Problem.saved += 1
+            return "state"
+
+        def restore(self, state):
+            assert state == "state"
+            Problem.restored += 1
+
+    monkeypatch.setattr(nw, "_frozen_passes", passes)
+    u = np.zeros(3)
+    rep = nw.frozen_descent(Problem(), u, nw.NewtonOptions(method="minimise", projected=True))
+    assert rep.converged and rep.iterations == 14
+    assert [p for p, _ in seen] == [True, False]
+    np.testing.assert_array_equal(seen[1][1], np.zeros(3))     # restarted from the start
+    assert Problem.saved == Problem.restored == 1
+    np.testing.assert_array_equal(u, np.ones(3))

@@ -228,6 +228,16 @@ def test_a_loose_packing_stops_with_a_physical_reason():
     prob.apply_prescribed(u)
     why = loose_packing(model, prob, u)
     assert why.startswith("loose packing") and "loading.lateral" in why
+    assert "a coating" in why and "contact.friction" in why
+    # the remedies offered are those the scene has not got
+    rough = scene.replace({"contact.friction": 0.2, "loading.lateral": "die"})
+    model_r = build_model(rough)
+    prob_r = PlateProblem(model_r)
+    u = model_r.X.ravel().copy()
+    prob_r.apply_prescribed(u)
+    why = loose_packing(model_r, prob_r, u)
+    assert why.startswith("loose packing") and "add a coating" in why
+    assert "contact.friction" not in why and "loading.lateral" not in why
     # and a well-packed one is not diagnosed as loose once compressed
     ds = solve(wavy_scene(**{"output.fields": ["force", "positions"]}))
     assert ds.attrs["status"] == "completed"
