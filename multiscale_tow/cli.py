@@ -142,6 +142,11 @@ def fit_counts(law, exclude_unstable=False, include_irreproducible=False):
         text += f"; {ex['unstable']} fitted or held out with an indefinite tangent"
     if include_irreproducible and ex.get("irreproducible", 0):
         text += f"; {ex['irreproducible']} not reproducible kept"
+    if "irreproducible_design_points" in ex:
+        # an ensemble's flag is its design point's: the replicate mean is tested
+        text += (f"; sensitivity: {ex['irreproducible_design_points']} design points "
+                 "whose replicate mean a rerun moves beyond its standard error, "
+                 f"{ex.get('packings_above_spread_limit', 0)} packings above 1 % (kept)")
     return text
 
 

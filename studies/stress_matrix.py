@@ -8,6 +8,7 @@ law (d = 7 µm, AS4 waviness: β = 350, a₀ = 0.277 d) and a thin sizing belt
 
     python studies/stress_matrix.py [--cases 120] [--workers 2] [--out studies/out/stress_matrix.json]
     python studies/stress_matrix.py --rerun PREVIOUS.json --out OTHER.json   # its non-completed cases
+    python studies/stress_matrix.py --friction 0.2 ...   # Coulomb friction at the contacts
 """
 from __future__ import annotations
 
@@ -56,7 +57,8 @@ def scene_of(case):
         "contact.waviness_span": 350 * HEIGHT,
         "coating.thickness": 0.5e-6, "coating.modulus": 3e9,
         "loading.final_strain": case["final_strain"],
-        "loading.increments": int(round(case["final_strain"] * 200))})
+        "loading.increments": int(round(case["final_strain"] * 200)),
+        "contact.friction": case.get("friction", 0.0)})
 
 
 def run_case(case):
@@ -83,8 +85,17 @@ def main(argv=None):
     ap.add_argument("--out", default="studies/out/stress_matrix.json", help="JSON results")
     ap.add_argument("--rerun", default=None, metavar="JSON",
                     help="run only the cases of an earlier output that did not complete")
+    ap.add_argument("--friction", type=float, default=0.0, metavar="MU",
+                    help="Coulomb friction between the filaments (default 0)")
     args = ap.parse_args(argv)
     todo = cases(args.cases)
+    if args.friction:
+        todo = [dict(c, friction=args.friction) for c in todo]
+        from multiscale_tow import SceneError
+        try:
+            scene_of(todo[0])
+        except SceneError as exc:
+            ap.error(str(exc))
     if args.rerun:
         keys = ("filaments", "volume_fraction", "symmetry", "final_strain", "seed")
         old = json.loads(Path(args.rerun).read_text())

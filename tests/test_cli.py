@@ -302,6 +302,13 @@ def test_fit_counts_with_packing_replicates():
         in fit_counts(law)
     law.excluded["held_out"] = 5            # the fit's own row count wins where given
     assert fit_counts(law).startswith("28 fitted, 5 held out")
+    # a replicated sensitivity design: the design points' flag, and the packings counted
+    law.excluded.update(irreproducible=3, irreproducible_design_points=1,
+                        packings_above_spread_limit=7)
+    text = fit_counts(law)
+    assert "3 not reproducible" in text
+    assert ("sensitivity: 1 design points whose replicate mean a rerun moves beyond its "
+            "standard error, 7 packings above 1 % (kept)") in text
 
 
 def test_impossible_levels_and_string_factors_are_refused_before_any_work(

@@ -92,6 +92,52 @@ MESO_SHEAR_RATIO = 0.1   #: stated shear stiffness C66/C22 of the meso material
 SPREAD_LIMIT = 0.01   #: largest force spread of a point used in a fit
 
 
+#: an ensemble's mean is irreproducible when a rerun moves it by more than this many
+#: standard errors of the paired shift (and by more than SPREAD_LIMIT of its peak):
+#: 3 keeps the family-wise rate of false flags near 5 % over ~20 independent
+#: comparisons (two-sided, Bonferroni: 0.05 / 20 = 0.0025 -> 3.0 σ), the order of the
+#: strains × reruns of one point once their correlation is counted
+ENSEMBLE_Z = 3.0
+
+
+def ensemble_irreproducible(force, variant_force, group, ok, z=ENSEMBLE_Z,
+                            limit=SPREAD_LIMIT):
+    """Which design points of a replicated cube are not reproducible (bool per group).
+
+    ``force`` (rows, strain) the replicates' forces, ``variant_force`` (rows, variant,
+    strain) the sensitivity reruns' forces, ``group`` the design point of each row,
+    ``ok`` the rows in use. The rerun of each replicate shifts it by ``d``; the point's
+    mean shifts by ``mean(d)`` with the standard error ``std(d)/√R`` (paired: the same
+    packings). A point is flagged where, at some strain and rerun, the shift exceeds
+    both ``limit`` of its mean curve's peak and ``z`` standard errors; a rerun that did
+    not complete flags its point (nothing confirms it). Fewer than two usable
+    replicates cannot be tested: not flagged.
+
+    >>> f = np.array([[0.0, 1.0], [0.0, 1.2], [0.0, 0.8]])
+    >>> noisy = f[:, None, :] + np.array([0.0, 0.05, -0.05])[:, None, None]   # no shift
+    >>> shifted = f[:, None, :] + 0.1                                             # 10 %
+    >>> g, ok = np.zeros(3, int), np.ones(3, bool)
+    >>> ensemble_irreproducible(f, noisy, g, ok).tolist(), ensemble_irreproducible(f, shifted, g, ok).tolist()
+    ([False], [True])
+    """
+    groups = np.asarray(group)
+    flagged = np.zeros(int(groups.max()) + 1 if groups.size else 0, bool)
+    for g in np.unique(groups):
+        rows = np.flatnonzero((groups == g) & ok)
+        if rows.size < 2:
+            continue
+        base, var = force[rows], variant_force[rows]
+        if not np.isfinite(var).all():
+            flagged[g] = True
+            continue
+        d = var - base[:, None, :]
+        shift = d.mean(axis=0)
+        se = d.std(axis=0, ddof=1) / np.sqrt(rows.size)
+        peak = float(np.abs(base.mean(axis=0)).max())
+        flagged[g] = bool(np.any((np.abs(shift) > limit * peak) & (np.abs(shift) > z * se)))
+    return flagged
+
+
 def stack_points(cube):
     """The cube with its design points on one dimension ``point``, and the names of
     the factors (the grid's dimensions, or the coordinates of a ``sample`` design)."""
@@ -133,10 +179,23 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     counts = {"points": int(n_points), "failed": int((status == 2).sum()),
               "not_run": int((status == 0).sum()),
               "not_converged": int(((status == 1) & ~(conv == 1).all(axis=1)).sum())}
+    # the replicates are stacked last (``stack_points``): rows of one design point are
+    # consecutive
+    reps = int(cube.sizes.get("replicate", 0))
+    group = np.arange(n_points) // reps if reps else np.arange(n_points)
     if "force_spread" in stacked:
         # not reproducible (force depends on the algorithm by more than 1 %): not a tow
         # property, left out unless the user insists
         bad = (stacked.force_spread.values > SPREAD_LIMIT) & ok
+        if reps >= 2 and "sensitivity_force" in stacked:
+            # an ensemble: its replicate mean is what the law sees, so the design point
+            # is tested, not each packing (leaving out the packings that rearranged
+            # would bias the mean towards those that did not)
+            counts["packings_above_spread_limit"] = int(bad.sum())
+            variant = stacked.sensitivity_force.transpose("point", "variant", "strain").values
+            flagged = ensemble_irreproducible(force, variant, group, ok)
+            counts["irreproducible_design_points"] = int(flagged.sum())
+            bad = flagged[group] & ok
         counts["irreproducible"] = int(bad.sum())
         if not include_irreproducible:
             ok &= ~bad
@@ -163,10 +222,6 @@ def prepare(cube, target="pressure", exclude_unstable=False,
     prov = {k: cube.attrs.get(k, "") for k in ("source", "history", "design_fingerprint",
                                                "design")}
     prov.update(physics_provenance(cube))
-    # the replicates are stacked last (``stack_points``): rows of one design point are
-    # consecutive
-    reps = int(cube.sizes.get("replicate", 0))
-    group = np.arange(n_points) // reps if reps else np.arange(n_points)
     return Data(names=list(names), factors=factors[ok].astype(float),
                 strain=cube.strain.values.astype(float), p=p[ok], vf0=vf0[ok],
                 width_ratio=width[ok] / width[ok][:, :1], counts=counts, provenance=prov,

@@ -59,7 +59,9 @@ def run_point(index: int, point: dict, design: Design):
             ds = solve(scene, progress=False)
             if design.sensitivity and ds.attrs["status"] != "failed":
                 from ..micro.solve import sensitivity
-                ds.attrs["force_spread"] = sensitivity(scene, ds)[0]
+                spread, runs = sensitivity(scene, ds)
+                ds.attrs["force_spread"] = spread
+                ds = with_variant_forces(ds, runs)
         msg = "" if ds.attrs["status"] != "failed" else ds.attrs["message"]
         return index, ds, msg, time.perf_counter() - t0
     except Exception as exc:  # recorded per point, never lost in a log
@@ -67,6 +69,33 @@ def run_point(index: int, point: dict, design: Design):
         if not isinstance(exc, ValueError):
             msg += "\n" + traceback.format_exc(limit=3)
         return index, None, msg, time.perf_counter() - t0
+
+
+#: the sensitivity check's reruns, in order: a 100× tighter tolerance, twice the
+#: increments, the other method (with friction: the other predictor)
+VARIANTS = ("tolerance", "increments", "method")
+
+
+def with_variant_forces(ds, runs):
+    """``ds`` with the force curves of the sensitivity reruns on its strain grid
+    (``sensitivity_force``, dimension ``variant``; NaN past a rerun's last converged
+    increment): what a replicated design needs to test its replicate means."""
+    import numpy as np
+    labels = [k for k in runs if k != "base"]
+    strain = ds.strain.values
+    forces = np.full((len(VARIANTS), strain.size), np.nan)
+    for k, label in enumerate(labels[:len(VARIANTS)]):
+        run = runs[label]
+        ok = run.converged.values.astype(bool) & np.isfinite(run.force.values)
+        if ok.any():
+            forces[k] = np.interp(strain, run.strain.values[ok], run.force.values[ok],
+                                  right=np.nan)
+    out = ds.copy()
+    out["sensitivity_force"] = (("variant", "strain"), forces, {
+        "units": "N/m", "long_name": "plate force of the sensitivity reruns"})
+    out = out.assign_coords(variant=("variant", list(VARIANTS)))
+    out.attrs["sensitivity_variants"] = ", ".join(labels)
+    return out
 
 
 class _quiet_warnings:

@@ -93,6 +93,7 @@ def assemble(design, points, parts) -> xr.Dataset:
     rupture = np.full(n, np.nan)
     unstable = np.full(n, np.nan)
     spread = np.full(n, np.nan)
+    variants = None               # the sensitivity reruns' forces, where stored
     for i in range(n):
         path = part_path(parts, i)
         if not path.exists():
@@ -109,6 +110,11 @@ def assemble(design, points, parts) -> xr.Dataset:
                 rupture[i] = ds.attrs.get("coating_rupture_strain", np.nan)
                 unstable[i] = ds.attrs.get("first_unstable_strain", np.nan)
                 spread[i] = ds.attrs.get("force_spread", np.nan)
+                if "sensitivity_force" in ds:
+                    if variants is None:
+                        variants = np.full((n, ds.sizes["variant"], strain.size), np.nan)
+                        variant_names = [str(v) for v in ds.variant.values]
+                    variants[i] = ds.sensitivity_force.values
     if design.kind == "grid":
         dims = tuple(design.names)
         coords = {name: (name, level_coordinate(levels), factor_attrs(name))
@@ -147,6 +153,15 @@ def assemble(design, points, parts) -> xr.Dataset:
     data["force_spread"] = (dims, spread.reshape(shape), {
         "units": "1", "long_name": "largest relative force difference between reruns with "
         "a tighter tolerance, more increments and the other method (NaN: not checked)"})
+    if variants is not None:
+        coords["variant"] = ("variant", variant_names, {
+            "long_name": "sensitivity rerun: 100x tighter tolerance, twice the "
+                         "increments, the other method (with friction: predictor)"})
+        data["sensitivity_force"] = (
+            dims + ("variant", "strain"),
+            variants.reshape(shape + (len(variant_names), strain.size)),
+            {"units": "N/m", "long_name": "plate force of the sensitivity reruns (NaN: "
+             "past a rerun's last converged increment, or not checked)"})
     attrs = {
         "title": "multiscale_tow sweep: result cube of micro solves",
         "Conventions": "CF-1.8",

@@ -88,3 +88,68 @@ def test_a_design_without_replicates_has_no_replicate_dimension():
     d = Design.from_toml_text(DESIGN.replace("replicates = 3\n", ""))
     assert d.shape == (5,) and "replicate" not in d.points()[0]
     assert Design.from_toml_text(DESIGN).shape == (5, 3)
+
+
+@pytest.fixture(scope="module")
+def sensitive_cube(tmp_path_factory):
+    design = Design.from_toml_text("sensitivity = true\n" + DESIGN)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return run(design, tmp_path_factory.mktemp("sens") / "c.nc", workers=2,
+                   progress=False), design
+
+
+def test_a_replicated_sensitivity_design_stores_the_reruns_forces(sensitive_cube):
+    cube, design = sensitive_cube
+    from multiscale_tow import solve
+    assert cube.sensitivity_force.dims == ("coating_thickness", "replicate", "variant",
+                                           "strain")
+    assert list(cube.variant.values) == ["tolerance", "increments", "method"]
+    # the "increments" rerun of one packing, by hand: twice the increments, on the
+    # cube's strain grid
+    point = {"coating_thickness": float(cube.coating_thickness[2]), "replicate": 1}
+    scene = design.scene(point)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fine = solve(scene.replace({"loading.increments": 2 * scene.loading.increments}))
+    want = np.interp(cube.strain.values, fine.strain.values, fine.force.values)
+    got = cube.sensitivity_force.isel(coating_thickness=2, replicate=1).sel(
+        variant="increments").values
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * abs(want).max())
+
+
+def test_the_fit_tests_design_points_not_packings(sensitive_cube):
+    """In a replicated cube the sensitivity flag is the design point's: its replicate
+    mean is what the law sees. A shift of a rerun's forces that the replicates' scatter
+    cannot explain flags the point (all its replicates leave the fit); the packings
+    above 1 % are only counted."""
+    from multiscale_tow.law.fit import ENSEMBLE_Z, prepare
+    cube, _ = sensitive_cube
+    base = prepare(cube)
+    assert base.counts["irreproducible_design_points"] == 0     # these reproduce
+    shifted = cube.copy(deep=True)
+    sf = shifted.sensitivity_force.values
+    f = shifted.force.values
+    # point 3: its "increments" rerun moves every packing by 5 % of the mean curve (a
+    # common shift)
+    sf[3, :, 1, :] = f[3] + 0.05 * f[3].mean(axis=0)
+    # point 4: a zero-mean ±20 % scatter of its packings (no shift of the mean)
+    sf[4, :, 1, :] = f[4] * np.array([1.2, 0.8, 1.0])[:, None]
+    shifted["sensitivity_force"] = (shifted.sensitivity_force.dims, sf)
+    spread = np.zeros(shifted.status.shape)
+    spread[4] = 0.2                         # every packing of point 4 moves by 20 %
+    spread[3] = 0.05
+    shifted["force_spread"] = (shifted.status.dims, spread)
+    data = prepare(shifted)
+    assert data.counts["irreproducible_design_points"] == 1
+    assert data.counts["irreproducible"] == 3                  # point 3's 3 replicates
+    assert data.counts["packings_above_spread_limit"] == 6
+    assert 3 not in set(data.group) and 4 in set(data.group)
+    kept = prepare(shifted, include_irreproducible=True)
+    assert 3 in set(kept.group)
+    # by hand: point 4's paired shift is within its standard error; point 3's is 5 %
+    # of the peak with none
+    d = sf[4, :, 1, -1] - f[4, :, -1]
+    assert abs(d.mean()) < ENSEMBLE_Z * d.std(ddof=1) / np.sqrt(3)
+    d = sf[3, :, 1, -1] - f[3, :, -1]
+    assert d.std() < 1e-9 * abs(d.mean()) and abs(d.mean()) > 0.01 * f[3].mean(axis=0).max()
