@@ -390,9 +390,10 @@ def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepRep
 
     With ``opts.projected`` the passes step with the projected tangent; where that
     fails, the step starts again from ``u`` with the shifted tangent alone. Measured on
-    the compaction study's dry AS4 tows with μ = 0.2: the projection halves the wavy
-    tows' time (7.8–10.8 s against 11.7–20.3 s), but the rigid discs of seed 0 stalled
-    with it at 14 % (400 iterations at a residual of 9e-5) and complete without it.
+    the compaction study's dry AS4 tows with μ = 0.2: the projection shortens the wavy
+    tows' solves (8.1–16.0 s against 11.7–20.3 s), but the rigid discs of seed 0
+    stalled with it at 14 % (400 iterations at a residual of 9e-5) and complete without
+    it.
     """
     if not opts.projected:
         return _frozen_passes(problem, u, opts, passes)
