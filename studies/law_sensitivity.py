@@ -89,7 +89,19 @@ def compare_cubes(base, fine):
             "seed_se": se_seed.tolist(),
             "mean_signed": (mean_d[rows, at] / scale).tolist(),
             "points_above": int(np.sum(shift > LIMIT)),
-            "points_detected": int(np.sum((shift > LIMIT) & (shift > 2 * se_shift)))}
+            "points_detected": int(np.sum((shift > LIMIT) & (shift > 2 * se_shift))),
+            "points_flagged": int(_flagged(fb, ff).sum())}
+
+
+def _flagged(fb, ff):
+    """The fit's test of a replicated sensitivity design (``law.fit``'s
+    ``ensemble_irreproducible``: beyond 1 % and ENSEMBLE_Z standard errors at any
+    shared strain), with the fine run as the only rerun."""
+    from multiscale_tow.law.fit import ensemble_irreproducible
+    n_pts, n_rep, n_s = fb.shape
+    group = np.repeat(np.arange(n_pts), n_rep)
+    return ensemble_irreproducible(fb.reshape(-1, n_s), ff.reshape(-1, 1, n_s), group,
+                                   np.ones(group.size, bool))
 
 
 def compare_laws(base_law, fine_law, cube):
@@ -201,7 +213,9 @@ def main(argv=None):
         print(f"| {i} | {100 * sg:+.2f} | {st:.3g} | {100 * e:.2f} | {100 * seed:.2f} | {above} |")
     print(f"\ndesign points whose replicate mean moves by more than 1 %: "
           f"{cubes['points_above']} of {len(cubes['mean_shift'])}; by more than 1 % and "
-          f"twice its standard error: {cubes['points_detected']}")
+          f"twice its standard error: {cubes['points_detected']}; flagged by the fit's "
+          f"test of a replicated sensitivity design (1 % and 3 standard errors at any "
+          f"strain): {cubes['points_flagged']}")
     print(f"laws: largest relative pressure difference over the design points and strains "
           f"{100 * laws['max_relative_difference']:.2f} % (median over the points "
           f"{100 * float(np.median(laws['per_point'])):.2f} %); cross-validated RMS "

@@ -48,6 +48,7 @@ def test_shifts_of_packings_and_means_by_hand():
     # point 1: opposite moves cancel in the mean
     assert out["mean_shift"][1] < 1e-12
     assert out["points_above"] == 1 and out["points_detected"] == 0
+    assert out["points_flagged"] == 0           # 0.1 against 3 × 0.2: within the noise
 
 
 def test_a_detected_shift_is_above_twice_its_standard_error():
@@ -57,6 +58,8 @@ def test_a_detected_shift_is_above_twice_its_standard_error():
     fine = [[[0.0, 1.10], [0.0, 1.11], [0.0, 1.09], [0.0, 1.10]]]   # +10 % ± 0.8 %
     out = mod.compare_cubes(_cube(base, strain), _cube(fine, strain))
     assert out["points_above"] == out["points_detected"] == 1
+    # the fit's test: 0.10 against 3 × 0.0082 / 2 (SE of 4 packings)
+    assert out["points_flagged"] == 1
 
 
 def test_cubes_of_other_points_are_refused():
