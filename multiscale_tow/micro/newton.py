@@ -380,6 +380,11 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
                       f"(residual {res:.3g} of the force scale)")
 
 
+#: a failed projected descent whose residual ended below this (of the force scale) had
+#: stalled near an equilibrium: it is tried again with the shifted tangent
+STALL_RESIDUAL = 1e-2
+
+
 def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepReport:
     """Energy descent for a problem that is a potential's only with its state-dependent
     parameters frozen (``problem.freeze(u)`` / ``problem.thaw()``): descend with them
@@ -400,7 +405,9 @@ def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepRep
     start = u.copy()
     state = problem.save() if hasattr(problem, "save") else None
     rep = _frozen_passes(problem, u, opts, passes)
-    if rep.converged:
+    if rep.converged or not rep.residual < STALL_RESIDUAL:
+        # (no fallback where nothing converged at all: a pile that carries no load, its
+        # residual the whole force scale, fails the same way without the projection)
         return rep
     u[:] = start
     if state is not None:

@@ -435,7 +435,7 @@ def test_frozen_descent_falls_back_to_the_shifted_tangent(monkeypatch):
     def passes(problem, u, opts, n):
         seen.append((opts.projected, u.copy()))
         u += 1.0                                   # each attempt moves the state
-        return nw.StepReport(not opts.projected, 7, 0.0, "stalled" if opts.projected else "")
+        return nw.StepReport(not opts.projected, 7, 1e-4, "stalled" if opts.projected else "")
 
     class Problem:
         saved = restored = 0
@@ -456,3 +456,27 @@ def test_frozen_descent_falls_back_to_the_shifted_tangent(monkeypatch):
     np.testing.assert_array_equal(seen[1][1], np.zeros(3))     # restarted from the start
     assert Problem.saved == Problem.restored == 1
     np.testing.assert_array_equal(u, np.ones(3))
+
+
+def test_frozen_descent_does_not_retry_where_nothing_converged(monkeypatch):
+    """A projected descent that ends at the whole force scale (a pile that carries no
+    load) is not tried again: the shifted tangent fails it the same way, at the cost of
+    a second full descent."""
+    from multiscale_tow.micro import newton as nw
+    seen = []
+
+    def passes(problem, u, opts, n):
+        seen.append(opts.projected)
+        return nw.StepReport(False, 400, 1.0, "no convergence")
+
+    monkeypatch.setattr(nw, "_frozen_passes", passes)
+
+    class Problem:
+        def save(self):
+            return None
+
+        def restore(self, state):
+            pass
+    rep = nw.frozen_descent(Problem(), np.zeros(2), nw.NewtonOptions(method="minimise",
+                                                                       projected=True))
+    assert not rep.converged and seen == [True]
