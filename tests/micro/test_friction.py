@@ -263,12 +263,15 @@ def test_frozen_friction_is_a_potential_with_a_symmetric_tangent(shift_factor):
     np.testing.assert_allclose(g0, g_live, rtol=1e-12, atol=1e-12 * np.abs(g0).max())
 
 
-@pytest.mark.parametrize("sizing_bond", [False, True])
+@pytest.mark.parametrize("sizing_bond", [False, True, "plate"])
 def test_descent_with_friction_reaches_newtons_equilibrium(random_tow, sizing_bond):
     """Energy descent at frozen normal forces, refrozen until they settle, ends where
     Newton's method on the live (non-symmetric) problem ends: the literal lattice held
-    by friction alone, and a random tow."""
-    if sizing_bond:
+    by friction alone, a random tow, and a random tow with plate friction alone."""
+    if sizing_bond == "plate":
+        scene = random_tow.replace({"contact.plate_friction": 0.3,
+                                    "loading.increments": 10})
+    elif sizing_bond:
         scene = random_tow.replace({"contact.friction": 0.3, "loading.increments": 10})
     else:
         scene = mt.Scene.paper().replace({"tow.semi_axes": [0.2e-3, 0.05e-3],
