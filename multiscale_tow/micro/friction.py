@@ -16,9 +16,9 @@ that the spring holds exactly ``μN``, the plastic slip's dissipation ``|f| |Δs
 they are (no tangential force in the increment a contact closes in: a lag of one
 increment, which vanishes as the increments shrink).
 
-A contact is a pair whose contact law pushes (compressive normal force): for the line
-contacts a centre distance below d, for the wavy-fibre law below d plus its free
-height, where the fibres touch at their crossings and bend between them.
+A contact is a pair closer than d for the line contacts, and for the wavy-fibre law a
+pair its law pushes (below d plus its free height, where the fibres touch at their
+crossings and bend between them).
 
 **Energy descent with friction** (:meth:`FrictionState.freeze`). With the normal forces
 held at their values in a given state, the return mapping is the gradient of a convex
@@ -84,6 +84,15 @@ def frozen_potential(f, g, k_t):
 def _stored(f, g, k_t, frozen):
     """Energy of the springs: the elastic part, or the frozen potential."""
     return frozen_potential(f, g, k_t) if frozen else 0.5 * f * f / k_t
+
+
+def _in_contact(model, s, dphi):
+    """Pairs in contact: the wavy law pushes (its fibres bear at their crossings, from
+    d plus the waviness height down); a line contact is closer than d (its φ' < 0 beyond
+    d is a bonded pair's separation spring resting at a reference gap: no contact)."""
+    if model.wavy is not None:
+        return dphi < 0
+    return s < model.d
 
 
 class FrictionState:
@@ -170,7 +179,7 @@ class FrictionState:
         n_slip = n_stick = 0
         if idx.size:
             sub, r, s, ddphi, tau, g, normal, f, slip, *_ = self._evaluate(pairs, x, idx, hist)
-            closed = normal > 0          # the contact law still pushes
+            closed = _in_contact(model, s, -normal)
             # plastic slip increment and its dissipation
             dslip = g - f / self.k_t
             diss = float(np.add.reduce(sub.w * np.abs(f) * np.abs(dslip)))
@@ -183,7 +192,7 @@ class FrictionState:
             n_stick = float(np.sum(sub.w[~slip & closed]))
         # new contacts: pushing, not bonded, without history
         r_all, s_all, _, dphi_all = model.pair_terms(pairs, x, energy=False)[:4]
-        new = self._eligible(pairs) & (dphi_all < 0)
+        new = self._eligible(pairs) & _in_contact(model, s_all, dphi_all)
         new[idx] = False
         if new.any():
             keys = pairs.keys(model.n)[new]
