@@ -86,15 +86,6 @@ def _stored(f, g, k_t, frozen):
     return frozen_potential(f, g, k_t) if frozen else 0.5 * f * f / k_t
 
 
-def _in_contact(model, s, dphi):
-    """Pairs in contact: the wavy law pushes (its fibres bear at their crossings, from
-    d plus the waviness height down); a line contact is closer than d (its φ' < 0 beyond
-    d is a bonded pair's separation spring resting at a reference gap: no contact)."""
-    if model.wavy is not None:
-        return dphi < 0
-    return s < model.d
-
-
 class FrictionState:
     """History of the frictional contacts of one solve (sorted by pair key)."""
 
@@ -179,7 +170,7 @@ class FrictionState:
         n_slip = n_stick = 0
         if idx.size:
             sub, r, s, ddphi, tau, g, normal, f, slip, *_ = self._evaluate(pairs, x, idx, hist)
-            closed = _in_contact(model, s, -normal)
+            closed = model.in_contact(s, -normal)
             # plastic slip increment and its dissipation
             dslip = g - f / self.k_t
             diss = float(np.add.reduce(sub.w * np.abs(f) * np.abs(dslip)))
@@ -192,7 +183,7 @@ class FrictionState:
             n_stick = float(np.sum(sub.w[~slip & closed]))
         # new contacts: pushing, not bonded, without history
         r_all, s_all, _, dphi_all = model.pair_terms(pairs, x, energy=False)[:4]
-        new = self._eligible(pairs) & _in_contact(model, s_all, dphi_all)
+        new = self._eligible(pairs) & model.in_contact(s_all, dphi_all)
         new[idx] = False
         if new.any():
             keys = pairs.keys(model.n)[new]

@@ -167,6 +167,17 @@ class Model:
         k_sep = np.where(pairs.bonded, self.k_sep * self.wavy.bending(cache[1]), 0.0)
         return self.wavy(s, cache[1], k_sep, energy=energy)
 
+    def in_contact(self, s, dphi, beyond_round_off=False):
+        """Which pairs touch: for the wavy law the pairs it pushes (the fibres bear at
+        their crossings, from d plus the waviness height down), for a line contact the
+        pairs closer than d (φ' < 0 beyond d is a bonded pair's separation spring resting
+        at a reference gap: no contact). ``beyond_round_off`` leaves out pairs that touch
+        to round-off only (a lattice at rest; a wavy pair at rest carries ~1e-19 N/m)."""
+        if self.wavy is not None:
+            floor = 1e-9 * self.wavy.k_rest * self.wavy.height if beyond_round_off else 0.0
+            return dphi < -floor
+        return s < self.d * (1 - 1e-9) if beyond_round_off else s < self.d
+
     @property
     def interaction_range(self):
         """Centre distance beyond which a non-bonded pair feels nothing [m]."""

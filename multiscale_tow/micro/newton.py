@@ -287,10 +287,7 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
         if problem.update_constraints(u, g, release=False):
             energy, g, K = evaluate(u, energy=need_energy)
         free = problem.free
-        gf = np.where(free, g, 0.0)
-        scale = max(float(np.max(np.abs(g))) if g.size else 0.0, problem.force_floor)
-        res_abs = float(np.max(np.abs(gf))) if gf.size else 0.0
-        res = res_abs / scale
+        res, res_abs, gf = _residual(g, free, problem.force_floor)
         if not np.isfinite(res):
             return StepReport(False, it, res, "the residual is not finite (NaN or inf)")
         # the floor is the round-off of the force sums (problem.force_floor)
@@ -419,7 +416,7 @@ def frozen_descent(problem, u, opts: NewtonOptions, passes: int = 40) -> StepRep
 
 def _frozen_passes(problem, u, opts, passes):
     used = 0
-    res = _live_residual(problem, u)[0]
+    res = _residual(problem.gradient(u), problem.free, problem.force_floor)[0]
     exact = False
     rep = None
     for _ in range(passes):
@@ -440,9 +437,9 @@ def _frozen_passes(problem, u, opts, passes):
             return rep
         g = problem.gradient(u)
         if problem.update_constraints(u, g, release=True):
-            res = _live_residual(problem, u)[0]
+            res = _residual(problem.gradient(u), problem.free, problem.force_floor)[0]
             continue                    # the active set changed: another pass
-        res, res_abs = _live_residual(problem, u, g)
+        res, res_abs, _ = _residual(g, problem.free, problem.force_floor)
         exact = exact or res > 0.5 * before
         if res <= opts.tolerance or res_abs <= problem.force_floor:
             rep.iterations, rep.residual = used, res
@@ -454,12 +451,11 @@ def _frozen_passes(problem, u, opts, passes):
                       f"scale after {used} descent iterations")
 
 
-def _live_residual(problem, u, g=None):
-    """(max |free residual| / force scale, max |free residual|) at ``u``."""
-    if g is None:
-        g = problem.gradient(u)
-    if not g.size:
-        return 0.0, 0.0
-    scale = max(float(np.max(np.abs(g))), problem.force_floor)
-    res_abs = float(np.max(np.abs(np.where(problem.free, g, 0.0))))
-    return res_abs / scale, res_abs
+def _residual(g, free, floor):
+    """(max |free residual| / force scale, max |free residual|, the free residual): the
+    convergence measure of :func:`newton`, the force scale being the largest force (at
+    least ``floor``)."""
+    gf = np.where(free, g, 0.0)
+    scale = max(float(np.max(np.abs(g))) if g.size else 0.0, floor)
+    res_abs = float(np.max(np.abs(gf))) if gf.size else 0.0
+    return res_abs / scale, res_abs, gf

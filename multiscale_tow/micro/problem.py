@@ -92,7 +92,7 @@ class PlateProblem:
         if self.friction is not None:
             self.friction.freeze(self.pairs(x), x)
         if self.plate_friction is not None:
-            self.plate_friction.thaw()
+            # (the internal force without the plates' friction: its state is not read)
             self.plate_friction.freeze(self.gradient(u, plate=False), self._held(),
                                        self._normal_sign())
         self.symmetric = True

@@ -371,12 +371,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     area = packing.envelope_area(width, thickness, model.scene.tow.shape)
     rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
     r, s, _, dphi = model.pair_terms(pairs, x, energy=False)[:4]
-    if model.wavy is not None:
-        # the fibres' crossings bear: the law pushes (above the round-off of a pair
-        # at rest, ~1e-19 N/m)
-        touching = dphi < -1e-9 * model.wavy.k_rest * model.wavy.height
-    else:
-        touching = s < d * (1 - 1e-9)    # not round-off touching of the lattice
+    touching = model.in_contact(s, dphi, beyond_round_off=True)
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
     vir = model.virial(x, pairs, prob.rods, friction=prob.friction)
     # the plate contacts' branch (contact point at the plate), as in the core below
