@@ -83,8 +83,9 @@ def test_filament_pushed_tangentially_sticks_then_slides():
     assert abs(g[1, 1]) < 1e-9 * 0.3 * N
 
 
-@pytest.mark.parametrize("shift_factor", [0.5, 3.0])     # stick, slip
-def test_friction_tangent_is_consistent(shift_factor):
+def _anchored_pair(shift_factor):
+    """A contact closed (anchored) at ``overlap``, then moved tangentially by
+    ``shift_factor`` times its slip threshold: (model, state, x, pairs, overlap, shift)."""
     model = _pair_model(mu=0.3)
     state = FrictionState(model, 0.3)
     overlap = 1e-3 * D
@@ -92,13 +93,23 @@ def test_friction_tangent_is_consistent(shift_factor):
     state.commit(pairs, x)
     shift = shift_factor * 0.3 * model.k * overlap / model.k_t
     x = np.array([[0.0, 0.0], [D - overlap, shift]])
-    pairs = model.candidates(x, 1.5 * D)
-    e, g, trip = model.gradient_and_tangent(x, pairs, model.rods)
-    _, blocks = model.element_terms(x, pairs, model.rods, friction=state)
+    return model, state, x, model.candidates(x, 1.5 * D), overlap, shift
+
+
+def _dense_tangent(blocks, n=4):
+    """The (n × n) tangent assembled from element blocks."""
     rows = np.concatenate([np.repeat(b[0], 4, axis=1).ravel() for b in blocks])
     cols = np.concatenate([np.tile(b[0], (1, 4)).ravel() for b in blocks])
     vals = np.concatenate([b[2].ravel() for b in blocks])
-    K = sp.coo_matrix((vals, (rows, cols)), shape=(4, 4)).toarray()
+    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).toarray()
+
+
+@pytest.mark.parametrize("shift_factor", [0.5, 3.0])     # stick, slip
+def test_friction_tangent_is_consistent(shift_factor):
+    model, state, x, pairs, overlap, shift = _anchored_pair(shift_factor)
+    e, g, trip = model.gradient_and_tangent(x, pairs, model.rods)
+    _, blocks = model.element_terms(x, pairs, model.rods, friction=state)
+    K = _dense_tangent(blocks)
     h = 1e-6 * overlap
     Kfd = np.zeros((4, 4))
     for i in range(4):
@@ -225,14 +236,7 @@ def test_frozen_friction_is_a_potential_with_a_symmetric_tangent(shift_factor):
     """With the normal forces frozen, the friction force is the gradient of the frozen
     potential ψ = f g − f²/(2 k_t) and its tangent is that gradient's derivative (by
     central differences of the energy and of the force), symmetric in slip too."""
-    model = _pair_model(mu=0.3)
-    state = FrictionState(model, 0.3)
-    overlap = 1e-3 * D
-    x, pairs, _ = _pushed(model, state, overlap, 0.0)
-    state.commit(pairs, x)
-    shift = shift_factor * 0.3 * model.k * overlap / model.k_t
-    x = np.array([[0.0, 0.0], [D - overlap, shift]])
-    pairs = model.candidates(x, 1.5 * D)
+    model, state, x, pairs, overlap, shift = _anchored_pair(shift_factor)
     state.freeze(pairs, x)
     assert state.frozen[0] == pytest.approx(_normal(model, overlap, shift), rel=1e-12)
 
@@ -241,10 +245,7 @@ def test_frozen_friction_is_a_potential_with_a_symmetric_tangent(shift_factor):
         return e, model.gradient(blocks), blocks
 
     e0, g0, blocks = terms(x)
-    rows = np.concatenate([np.repeat(b[0], 4, axis=1).ravel() for b in blocks])
-    cols = np.concatenate([np.tile(b[0], (1, 4)).ravel() for b in blocks])
-    vals = np.concatenate([b[2].ravel() for b in blocks])
-    K = sp.coo_matrix((vals, (rows, cols)), shape=(4, 4)).toarray()
+    K = _dense_tangent(blocks)
     h = 1e-6 * overlap
     g_fd, K_fd = np.zeros(4), np.zeros((4, 4))
     for i in range(4):

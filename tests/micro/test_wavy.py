@@ -221,21 +221,20 @@ def test_a_loose_packing_stops_with_a_physical_reason():
     from multiscale_tow.micro.model import build_model
     from multiscale_tow.micro.problem import PlateProblem
     from multiscale_tow.micro.solve import loose_packing
+    def diagnosis_at_rest(scene):
+        model = build_model(scene)
+        prob = PlateProblem(model)
+        u = model.X.ravel().copy()
+        prob.apply_prescribed(u)
+        return loose_packing(model, prob, u)
+
     scene = wavy_scene(**{"tow.volume_fraction": 0.40, "coating.thickness": 0.0})
-    model = build_model(scene)
-    prob = PlateProblem(model)
-    u = model.X.ravel().copy()
-    prob.apply_prescribed(u)
-    why = loose_packing(model, prob, u)
+    why = diagnosis_at_rest(scene)
     assert why.startswith("loose packing") and "loading.lateral" in why
     assert "a coating" in why and "contact.friction" in why
     # the remedies offered are those the scene has not got
-    rough = scene.replace({"contact.friction": 0.2, "loading.lateral": "die"})
-    model_r = build_model(rough)
-    prob_r = PlateProblem(model_r)
-    u = model_r.X.ravel().copy()
-    prob_r.apply_prescribed(u)
-    why = loose_packing(model_r, prob_r, u)
+    why = diagnosis_at_rest(scene.replace({"contact.friction": 0.2,
+                                           "loading.lateral": "die"}))
     assert why.startswith("loose packing") and "add a coating" in why
     assert "contact.friction" not in why and "loading.lateral" not in why
     # and a well-packed one is not diagnosed as loose once compressed
