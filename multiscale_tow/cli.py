@@ -312,7 +312,15 @@ def _run(args):
     print(f"run: done in {time.perf_counter() - t0:.1f} s; index {paths['report.md']}",
           file=sys.stderr)
     cube = open_cube(paths["cube.nc"])
-    return _points_status("run", cube, paths["cube.nc"])
+    status = _points_status("run", cube, paths["cube.nc"])
+    if status == 0 and "check.nc" in paths:
+        chk = open_netcdf(paths["check.nc"], "check result")
+        if int(chk.attrs.get("meso_failed", 0)):
+            from .meso.check import error_text
+            print(f"run: {error_text(chk)}: exit status 1; everything else is written",
+                  file=sys.stderr)
+            return 1
+    return status
 
 
 def _describe(args):
@@ -426,6 +434,14 @@ def describe_law(law, path=""):
     return "\n".join(lines)
 
 
+def _check_pct(attrs, key):
+    """A check attribute as a percentage, or why it has none (a failed meso solve)."""
+    v = _finite(attrs.get(key))
+    if v is not None:
+        return _pct(v)
+    return "not measured (a meso solve failed)" if attrs.get("meso_failed") else "none"
+
+
 def describe_check(ds, path=""):
     """A check result in words: its errors per point and overall."""
     from .meso.check import summary_table
@@ -434,10 +450,10 @@ def describe_check(ds, path=""):
              f"law: {a.get('law_model', '?')} ({a.get('law_target', '?')}); points "
              f"{a.get('points', '?')}, {a.get('points_checked', '?')} checked, "
              f"{a.get('meso_failed', '?')} meso solve(s) failed",
-             f"max relative force error: {_pct(_finite(a.get('max_relative_force_error')))}; "
+             f"max relative force error: {_check_pct(a, 'max_relative_force_error')}; "
              f"mean relative L2 force error: "
-             f"{_pct(_finite(a.get('mean_relative_l2_force_error')))}; max width error: "
-             f"{_pct(_finite(a.get('max_width_error')))}"]
+             f"{_check_pct(a, 'mean_relative_l2_force_error')}; max width error: "
+             f"{_check_pct(a, 'max_width_error')}"]
     sem = _finite(a.get("max_micro_standard_error"))
     if sem is not None:
         lines.append(f"standard error of the replicate-mean micro force: {_pct(sem)} of "
@@ -639,8 +655,9 @@ def _user_errors():
 
 
 def main(argv=None):
-    """Exit status: 0 done; 1 a solve failed (micro, check); 2 refused (one line on
-    stderr, nothing written); 3 sweep/run finished with failed points (cube kept)."""
+    """Exit status: 0 done; 1 a solve failed (micro, check, or a meso solve of run's
+    check); 2 refused (one line on stderr, nothing written); 3 sweep/run finished with
+    failed points (cube kept)."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -68,7 +68,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     """
     import xarray as xr
     from .law.export import write_abaqus, write_csv, write_lsdyna
-    from .meso.check import check
+    from .meso.check import check, error_text
     from .micro.result import write_netcdf
     from .plots import band_figure, check_figures, law_figures, sweep_figure
     from .sweep import Design, run
@@ -148,9 +148,7 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
         write_netcdf(chk, check_path)
         check_figures(chk, outdir)
         _stamp(outdir, "check", key)
-        _log(f"continuum check: max relative force error "
-             f"{100 * chk.attrs['max_relative_force_error']:.2f} % on "
-             f"{chk.attrs['points_checked']} held-out points -> {check_path}")
+        _log(f"continuum check: {error_text(chk)} -> {check_path}")
     paths["check.nc"], paths["check.png"] = check_path, outdir / "check.png"
     times["check"] = time.perf_counter() - t0
     paths["report.md"] = _report(outdir, cube, law, at, times, material, chk)
@@ -272,6 +270,16 @@ def _fit_or_reuse(cube, path, key, target):
     return law, True
 
 
+def _converged_text(chk):
+    """The errors of the converged meso solves, as a clause ("" when none converged)."""
+    l2, w = chk.attrs["mean_relative_l2_force_error"], chk.attrs["max_width_error"]
+    if not (np.isfinite(l2) and np.isfinite(w)):
+        return ""
+    over = " of the converged ones" if chk.attrs.get("meso_failed", 0) else ""
+    return (f", mean relative L2 error{over} {100 * l2:.2f} %, max width error "
+            f"{100 * w:.2f} %")
+
+
 def _noise_text(chk):
     """The check's reference noise in words ("" without replicates)."""
     sem = chk.attrs.get("max_micro_standard_error", np.nan)
@@ -295,7 +303,7 @@ def _local_text(law):
 
 
 def _report(outdir, cube, law, at, times, material, chk):
-    from .meso.check import summary_table
+    from .meso.check import error_text, summary_table
     cv = law.cross_validation
     rows = []
     for name, sc in cv["all_models"].items():
@@ -374,10 +382,7 @@ The material law (**{material.model}**, fitted to the {material_what}; CV RMS
 {_pct(material.cross_validation['rms_relative_error'])}) is the material of the FiPy
 meso model of each held-out point's tow {outline}, pressed by a rigid plate. Its plate
 force, at points no fit saw, against the micro force:
-**max relative force error {100 * chk.attrs['max_relative_force_error']:.2f} %** over
-{chk.attrs['points_checked']} held-out points (goal ≤ 10 %), mean relative L2 error
-{100 * chk.attrs['mean_relative_l2_force_error']:.2f} %, max width error
-{100 * chk.attrs['max_width_error']:.2f} %.{_noise_text(chk)}
+**{error_text(chk)}** (goal ≤ 10 %){_converged_text(chk)}.{_noise_text(chk)}
 
 ```
 {summary_table(chk)}

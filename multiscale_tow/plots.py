@@ -293,7 +293,10 @@ def check_figures(check, outdir) -> list[Path]:
     bx.set_ylim(0, 1.15 * top if np.isfinite(top) else 12.0)
     bx.set_xlabel("checked point")
     bx.set_ylabel("error [%]")
-    bx.set_title(f"max over points {100 * check.attrs['max_relative_force_error']:.1f} %")
+    worst = check.attrs["max_relative_force_error"]
+    failed = int(check.attrs.get("meso_failed", 0))
+    bx.set_title(f"max over points {100 * worst:.1f} %" if failed == 0 and np.isfinite(worst)
+                 else f"{failed} of {n} meso solves failed (no bar): not measured")
     bx.legend(fontsize=7)
     bx.grid(alpha=0.3, axis="y")
     fig.tight_layout()

@@ -272,6 +272,29 @@ def test_run_exits_3_when_the_sweep_had_failed_points(tmp_path, monkeypatch, cap
     assert seen["retry_failed"] and seen["force"]
 
 
+def test_run_exits_1_when_a_meso_solve_of_its_check_failed(tmp_path, monkeypatch, capsys):
+    """Every point solved but the continuum check has no error to give: exit status 1
+    with the reason (the pipeline itself is stubbed: its own tests run it)."""
+    import multiscale_tow.pipeline as pipeline
+    cube = synthetic_cube("toll")
+    cube.attrs.update(points_done=12, points_failed=0, points_not_run=0)
+    cube.to_netcdf(tmp_path / "cube.nc")
+    chk = xr.Dataset({"meso_status": ("point", np.array(
+        ["converged", "increment 1 (strain 0.005) did not converge"]))},
+        attrs={"meso_failed": 1, "points_checked": 2, "points": "held-out",
+               "max_relative_force_error": np.nan})
+    chk.to_netcdf(tmp_path / "check.nc")
+    monkeypatch.setattr(pipeline, "run_pipeline", lambda *a, **k: (
+        {"cube.nc": tmp_path / "cube.nc", "check.nc": tmp_path / "check.nc",
+         "report.md": tmp_path / "report.md"}, {}))
+    design = tmp_path / "d.toml"
+    design.write_text(small_design("aspect_ratio = [2.0, 3.0]"))
+    assert main(["run", str(design), "-o", str(tmp_path), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert ("max relative force error not measured: 1 of 2 meso solves failed (increment 1 "
+            "(strain 0.005) did not converge): exit status 1") in err
+
+
 def test_a_netcdf_that_is_not_a_cube_is_refused(tmp_path, capsys):
     import xarray as xr
     other = tmp_path / "other.nc"

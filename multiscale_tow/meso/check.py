@@ -27,7 +27,8 @@ from .material import Material
 from .mesh import ellipse_outline, polygon_mesh, quarter_outline
 from .solve import compress
 
-__all__ = ["check", "select_points", "material_from_law", "meso_for_scene", "CheckError"]
+__all__ = ["check", "select_points", "material_from_law", "meso_for_scene", "CheckError",
+           "error_text"]
 
 
 class CheckError(ValueError):
@@ -205,7 +206,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     max_err = np.nanmax(dF, axis=1) / peak
     l2 = np.sqrt(np.nansum(dF ** 2, axis=1) / np.nansum(F_mi ** 2, axis=1))
     w_err = np.nanmax(np.abs(W_me - W_mi), axis=1) / W_mi[:, 0]
-    max_err[~(conv == 1).all(axis=1)] = np.nan      # a failed meso run has no error
+    # a failed meso run has no error: not 0 % over the increments it did not reach
+    solved = (conv == 1).all(axis=1)
+    max_err[~solved], l2[~solved], w_err[~solved] = np.nan, np.nan, np.nan
     # the noise of the reference: the standard error of a replicate mean (std / √N),
     # at its largest over the strains, relative to the peak force (NaN: one replicate)
     n_rep = np.array([len(rows) for rows, _ in chosen], dtype=float)
@@ -255,8 +258,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         # unknown (NaN) as soon as one meso solve failed: never a plausible number
         # without a converged run behind it (per-point values and meso_failed say more)
         "max_relative_force_error": float(np.max(max_err)) if failed == 0 else np.nan,
-        "mean_relative_l2_force_error": float(np.nanmean(l2)),
-        "max_width_error": float(np.nanmax(w_err)),
+        # over the converged meso solves (NaN when none converged)
+        "mean_relative_l2_force_error": float(np.mean(l2[solved])) if solved.any() else np.nan,
+        "max_width_error": float(np.max(w_err[solved])) if solved.any() else np.nan,
         "max_micro_standard_error": (float(np.nanmax(sem)) if np.isfinite(sem).any()
                                      else np.nan),
         "points": str(points), "points_checked": n, "meso_failed": failed,
@@ -278,6 +282,25 @@ def micro_mean(stacked, rows):
     return force.mean(axis=0), width.mean(axis=0), sd
 
 
+def error_text(ds) -> str:
+    """The check's outcome in words: its max relative force error over the points, or,
+    when a meso solve failed, that it was not measured and why (never "nan %")."""
+    a = ds.attrs
+    n = int(a["points_checked"])
+    failed = int(a.get("meso_failed", 0))
+    err = a["max_relative_force_error"]
+    if failed == 0 and np.isfinite(err):
+        return f"max relative force error {100 * err:.2f} % on {n} {a['points']} points"
+    why = [str(m) for m in ds.meso_status.values if "converged" not in str(m)]
+    return (f"max relative force error not measured: {failed} of {n} meso solves failed"
+            + (f" ({why[0]})" if why else ""))
+
+
+def _cell(v, width):
+    """A percentage cell of the summary table; a failed meso solve has none."""
+    return f"{100 * v:{width - 1}.2f}%" if np.isfinite(v) else f"{'failed':>{width}s}"
+
+
 def summary_table(ds) -> str:
     """A plain-text table of a check dataset, one row per point."""
     names = [c for c in ds.coords if ds[c].dims == ("point",) and c not in ("point", "held_out")]
@@ -287,9 +310,8 @@ def summary_table(ds) -> str:
     for k in range(ds.sizes["point"]):
         vals = " ".join(f"{float(ds[n].values[k]):18.4g}" for n in names)
         lines.append(f"{vals} {str(bool(ds.held_out.values[k])):>8s} "
-                     f"{100 * ds.max_relative_force_error.values[k]:9.2f}% "
-                     f"{100 * ds.relative_l2_force_error.values[k]:8.2f}% "
-                     f"{100 * ds.width_error.values[k]:6.2f}% {ds.meso_wall_time.values[k]:8.2f}")
-    lines.append(f"max relative force error: {100 * ds.attrs['max_relative_force_error']:.2f} % "
-                 f"over {ds.attrs['points_checked']} points ({ds.attrs['points']})")
+                     f"{_cell(ds.max_relative_force_error.values[k], 10)} "
+                     f"{_cell(ds.relative_l2_force_error.values[k], 9)} "
+                     f"{_cell(ds.width_error.values[k], 7)} {ds.meso_wall_time.values[k]:8.2f}")
+    lines.append(error_text(ds))
     return "\n".join(lines)

@@ -98,3 +98,43 @@ def test_check_cli(tmp_path, law, result, capsys):
     law_path.write_text(json.dumps(d))
     assert main(["check", str(law_path), str(CUBE), "-q", "-o", str(tmp_path / "y.nc")]) == 2
     assert "target 'core'" in capsys.readouterr().err
+
+
+def test_a_failed_meso_solve_is_reported_not_averaged(law, cube, result, monkeypatch,
+                                                      tmp_path):
+    """A meso solve that stops part-way has no error (not the 0 % of the increments it
+    did not reach); the table, the summary, the plot and describe say "failed" and
+    never "nan"."""
+    from multiscale_tow.cli import describe_check
+    from multiscale_tow.meso import check as check_module
+    from multiscale_tow.plots import check_figures
+    real, calls = check_module.compress, []
+
+    def compress(*args, **kwargs):
+        ds = real(*args, **kwargs)
+        calls.append(ds)
+        if len(calls) == 2:                 # the second point stops at increment 3
+            ds = ds.copy(deep=True)
+            ds["converged"][3:] = 0
+            ds["force"][3:] = np.nan
+            ds.attrs["message"] = "increment 3 (strain 0.015) did not converge"
+        return ds
+
+    monkeypatch.setattr(check_module, "compress", compress)
+    res = check(law, cube, "held-out")
+    assert res.sizes["point"] >= 2 and res.attrs["meso_failed"] == 1
+    for name in ("max_relative_force_error", "relative_l2_force_error", "width_error"):
+        assert np.isnan(res[name].values[1])
+        np.testing.assert_allclose(np.delete(res[name].values, 1),
+                                   np.delete(result[name].values, 1), rtol=1e-12)
+    assert np.isnan(res.attrs["max_relative_force_error"])
+    assert res.attrs["mean_relative_l2_force_error"] == pytest.approx(
+        np.delete(result.relative_l2_force_error.values, 1).mean(), rel=1e-12)
+    text = check_module.summary_table(res) + "\n" + describe_check(res)
+    assert "nan" not in text.lower() and "failed" in text.splitlines()[2]
+    assert check_module.error_text(res) == (
+        f"max relative force error not measured: 1 of {res.sizes['point']} meso solves "
+        "failed (increment 3 (strain 0.015) did not converge)")
+    assert check_module.error_text(result).startswith(
+        f"max relative force error {100 * result.attrs['max_relative_force_error']:.2f} %")
+    assert check_figures(res, tmp_path)[0].stat().st_size > 10_000
