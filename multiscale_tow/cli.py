@@ -157,7 +157,7 @@ def _check(args):
     cube = open_cube(args.cube)
     bar = None if args.quiet else _bar_progress("check")
     ds = check(law, cube, args.points, cells_per_thickness=args.cells_per_thickness,
-               shear_ratio=args.shear_ratio, progress=bar)
+               shear_ratio=args.shear_ratio, identify_material=args.identify, progress=bar)
     write_netcdf(ds, args.output)
     print(summary_table(ds))
     print(f"check: wrote {args.output}", file=sys.stderr)
@@ -604,6 +604,10 @@ def build_parser():
                    help="meso mesh size: N cells through the quarter's thickness (default 8)")
     p.add_argument("--shear-ratio", type=float, default=None, metavar="G",
                    help="meso shear stiffness C66/C22 (default: the law's stated value)")
+    p.add_argument("--identify", action="store_true",
+                   help="identify the meso material through the meso model on the law's "
+                        "fitting points first (the law times a factor of strain; free-sided "
+                        "tows, where the core law misses the whole tow's force)")
     p.add_argument("--plots", default=None, metavar="DIR", help="write check.png into DIR")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_check)

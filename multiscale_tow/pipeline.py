@@ -139,15 +139,22 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
 
     t0 = time.perf_counter()
     check_path = outdir / "check.nc"
+    # free sides: the core law misses the whole tow's force (measured 28-44 % on random
+    # wavy cubes), so the meso material is identified through the meso model on the
+    # fitting points first; in a die the meso model carries the law exactly
+    identify = material.target == "core"
+    check_key = dict(key, identify=identify)
     if (not fresh and check_path.exists() and (outdir / "check.png").exists()
-            and _stamp(outdir, "check") == key):
+            and _stamp(outdir, "check") == check_key):
         _log(f"reusing {check_path}")
         chk = xr.open_dataset(check_path).load()
     else:
-        chk = check(material, cube, "held-out")
+        if identify:
+            _log("continuum check: identifying the meso material on the fitting points")
+        chk = check(material, cube, "held-out", identify_material=identify)
         write_netcdf(chk, check_path)
         check_figures(chk, outdir)
-        _stamp(outdir, "check", key)
+        _stamp(outdir, "check", check_key)
         _log(f"continuum check: {error_text(chk)} -> {check_path}")
     paths["check.nc"], paths["check.png"] = check_path, outdir / "check.png"
     times["check"] = time.perf_counter() - t0
@@ -329,6 +336,19 @@ def _report(outdir, cube, law, at, times, material, chk):
     else:
         material_what = "core stress"
         outline = "outline"
+    ident_text = ""
+    if chk.attrs.get("identified", 0):
+        fac, fit_err = chk.material_factor.values, chk.attrs["identification_fit_error"]
+        ident_text = (
+            " With free sides the meso material is the law times a factor of strain "
+            "identified through the meso model on the "
+            f"{chk.attrs['identification_points']} fitting points only "
+            f"({chk.attrs['identification_passes']} passes; factor {fac.min():.3g}–"
+            f"{fac.max():.3g}, `material_factor` in check.nc; "
+            + (f"the fitting points then within {100 * fit_err:.2f} %)" if np.isfinite(fit_err)
+               else "a meso solve at a fitting point failed in the last pass)")
+            + ": the core strip does not see what confines a free tow as a whole (on "
+            "free random wavy tows the core law alone is 28–44 % below their force).")
     text = f"""# multiscale_tow run
 
 Design: {cube.attrs.get('design_kind')} with {cube.attrs['points_done']} points done,
@@ -380,7 +400,7 @@ Nonlinearity: over {nl['points']} design points, the median of (tangent at 4–5
 
 The material law (**{material.model}**, fitted to the {material_what}; CV RMS
 {_pct(material.cross_validation['rms_relative_error'])}) is the material of the FiPy
-meso model of each held-out point's tow {outline}, pressed by a rigid plate. Its plate
+meso model of each held-out point's tow {outline}, pressed by a rigid plate.{ident_text} Its plate
 force, at points no fit saw, against the micro force:
 **{error_text(chk)}** (goal ≤ 10 %){_converged_text(chk)}.{_noise_text(chk)}
 

@@ -291,6 +291,7 @@ def check_figures(check, outdir) -> list[Path]:
     bx.axhline(10, color="k", ls="--", lw=0.8, label="goal 10 %")
     top = max(np.nanmax(np.concatenate([err, l2])) if n else 0.0, 10.0)
     bx.set_ylim(0, 1.15 * top if np.isfinite(top) else 12.0)
+    bx.set_xticks(x)
     bx.set_xlabel("checked point")
     bx.set_ylabel("error [%]")
     worst = check.attrs["max_relative_force_error"]

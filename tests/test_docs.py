@@ -43,7 +43,9 @@ def relative_links(path: Path):
 
 def test_readme_is_a_quick_start():
     lines = README.read_text().splitlines()
-    assert len(lines) <= 160, f"README.md has {len(lines)} lines: move reference into docs/"
+    # the issues ask for some tables in the README itself (the compaction table, the
+    # profile before and after): room for them, the rest of the reference is in docs/
+    assert len(lines) <= 200, f"README.md has {len(lines)} lines: move reference into docs/"
     text = README.read_text()
     assert INSTALL in text, "the fresh-machine command is not in README.md"
     assert re.search(rf"^{re.escape(TEST)}$", text, re.M), "the test command is not in README.md"

@@ -27,8 +27,8 @@ from .material import Material
 from .mesh import ellipse_outline, polygon_mesh, quarter_outline
 from .solve import compress
 
-__all__ = ["check", "select_points", "material_from_law", "meso_for_scene", "CheckError",
-           "error_text"]
+__all__ = ["check", "identify", "scaled_material", "select_points", "material_from_law",
+           "meso_for_scene", "CheckError", "error_text"]
 
 
 class CheckError(ValueError):
@@ -67,6 +67,107 @@ def material_from_law(law: Law, factors: dict, *, shear_ratio=None,
     return Material(pressure, tangent, lateral_stiffness_ratio=float(c11),
                     lateral_ratio=lam, shear_ratio=float(g), floor_strain=floor,
                     description={"kind": "law", "model": law.model, "factors": f})
+
+
+def scaled_material(material: Material, strains, factor) -> Material:
+    """``material`` with its pressure multiplied by ``factor`` (one value per strain of
+    ``strains`` > 0, monotone-cubic between them, held at the ends): the meso-identified
+    material of :func:`identify`. Its tangent is the product's exact derivative."""
+    strains = np.asarray(strains, float)
+    knots = strains[strains > 0]
+    factor = np.asarray(factor, float)
+    if factor.shape != knots.shape or not np.all(np.isfinite(factor) & (factor > 0)):
+        raise ValueError("scaled_material: one positive finite factor per strain > 0")
+    if knots.size == 1:
+        knots, factor = np.r_[knots, 2 * knots], np.r_[factor, factor]
+    from scipy.interpolate import PchipInterpolator
+    spline = PchipInterpolator(knots, factor)
+    slope = spline.derivative()
+    lo, hi = knots[0], knots[-1]
+
+    def r(e):
+        return spline(np.clip(e, lo, hi))
+
+    def dr(e):
+        e = np.asarray(e, float)
+        return np.where((e > lo) & (e < hi), slope(np.clip(e, lo, hi)), 0.0)
+
+    return Material(lambda e: material.pressure(e) * r(e),
+                    lambda e: material.tangent(e) * r(e) + material.pressure(e) * dr(e),
+                    lateral_stiffness_ratio=material.lateral_stiffness_ratio,
+                    lateral_ratio=material.lateral_ratio, shear_ratio=material.shear_ratio,
+                    floor_strain=material.floor_strain,
+                    description=dict(material.description, identified=True))
+
+
+#: passes of the identification (measured on a free-sided random cube of 8 points × 40
+#: replicates: held-out errors 44 % with the core law, 8.2 / 7.1 % after one pass)
+IDENTIFY_PASSES = 2
+
+
+def _smooth_log(strains, ratio, weight):
+    """A quadratic in strain through log ``ratio`` (least squares, weighted by the micro
+    force): the identified factor without the replicate means' noise, strain by strain."""
+    w = np.sqrt(np.maximum(weight, 0) / max(float(np.max(weight)), 1e-300))
+    deg = min(2, strains.size - 1)
+    A = np.vander(strains / strains.max(), deg + 1) * w[:, None]
+    c, *_ = np.linalg.lstsq(A, np.log(ratio) * w, rcond=None)
+    return np.exp(np.vander(strains / strains.max(), deg + 1) @ c)
+
+
+def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
+             shear_ratio=None, lateral_stiffness_ratio=None, progress=None) -> dict:
+    """Inverse identification of the meso material through the meso model, on the
+    **fitting points only** (never the held-out ones).
+
+    The law (fitted to the core stress) is multiplied by a factor r(ε), common to all
+    design points: each pass runs the meso model at every fitting point and multiplies
+    r by Σ F_micro / Σ F_meso over those points, strain by strain, smoothed as a
+    quadratic in ε of log r weighted by the micro force. Returns ``{"strain", "factor",
+    "passes", "points", "fit_error"}`` (``fit_error``: the largest max relative force
+    error at the fitting points with the final factor; NaN where a meso solve failed).
+    """
+    base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
+    stacked, _, every, held = select_points(law, cube, "all")
+    fitting = [(rows, f) for rows, f in every if tuple(f.values()) not in held]
+    if not fitting:
+        raise CheckError("the law has no fitting point in this cube to identify the meso "
+                         "material on")
+    strains = cube.strain.values.astype(float)
+    pos = strains > 0
+    micro = np.array([micro_mean(stacked, rows)[0] for rows, _ in fitting])
+    factor = np.ones(int(pos.sum()))
+    errors = np.full(len(fitting), np.nan)
+    for k in range(passes + 1):
+        meso = np.full_like(micro, np.nan)
+        for j, (rows, f) in enumerate(fitting):
+            mat = scaled_material(material_from_law(
+                law, f, shear_ratio=shear_ratio,
+                lateral_stiffness_ratio=lateral_stiffness_ratio), strains, factor)
+            ds = meso_for_scene(apply_factors(base, f), mat, strains,
+                                cells_per_thickness=cells_per_thickness)
+            if bool((ds.converged.values == 1).all()):
+                meso[j] = ds.force.values
+            if progress is not None:
+                progress(k * len(fitting) + j + 1, (passes + 1) * len(fitting))
+        ok = np.isfinite(meso).all(axis=1)
+        errors = np.where(ok, np.nanmax(np.abs(meso - micro), axis=1)
+                          / np.max(np.abs(micro), axis=1), np.nan)
+        if k == passes:
+            break
+        if not ok.any():
+            raise CheckError("meso identification: no meso solve converged at the "
+                             "fitting points")
+        total_micro, total_meso = micro[ok][:, pos].sum(0), meso[ok][:, pos].sum(0)
+        good = (total_micro > 0) & (total_meso > 0)
+        if good.sum() < 3:
+            raise CheckError("meso identification: fewer than 3 strains with force at "
+                             "the fitting points")
+        ratio = np.ones_like(factor)
+        ratio[good] = total_micro[good] / total_meso[good]
+        factor = factor * _smooth_log(strains[pos], ratio, np.where(good, total_micro, 0))
+    return {"strain": strains[pos], "factor": factor, "passes": passes,
+            "points": len(fitting), "fit_error": float(np.max(errors))}
 
 
 def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thickness=8):
@@ -152,11 +253,14 @@ def select_points(law: Law, cube, points="held-out"):
 
 
 def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_ratio=None,
-          lateral_stiffness_ratio=None, progress=None) -> xr.Dataset:
+          lateral_stiffness_ratio=None, identify_material=False, progress=None) -> xr.Dataset:
     """Meso vs micro at the chosen design points; a dataset with per-point errors.
 
     ``points``: ``"held-out"`` (the points the law records as never fitted), ``"all"``,
-    or an integer K (the first K held-out points).
+    or an integer K (the first K held-out points). ``identify_material``: the meso
+    material is the law times the factor :func:`identify` finds through the meso model
+    on the fitting points (free-sided tows; a die needs none: there the meso model
+    carries the law exactly).
     """
     if "base_scene" not in cube.attrs:
         raise CheckError("the cube has no 'base_scene' attribute: is it a multiscale_tow "
@@ -180,6 +284,11 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
                          "that fills the die (tow.shape = 'rectangle')")
     stacked, names, chosen, held = select_points(law, cube, points)
     strains = cube.strain.values.astype(float)
+    ident = None
+    if identify_material:
+        ident = identify(law, cube, cells_per_thickness=cells_per_thickness,
+                         shear_ratio=shear_ratio,
+                         lateral_stiffness_ratio=lateral_stiffness_ratio)
     n, m = len(chosen), strains.size
     F_mi, F_me = np.full((n, m), np.nan), np.full((n, m), np.nan)
     W_mi, W_me, C_me = (np.full((n, m), np.nan) for _ in range(3))
@@ -191,6 +300,8 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         scene = apply_factors(base, f)
         mat = material_from_law(law, f, shear_ratio=shear_ratio,
                                 lateral_stiffness_ratio=lateral_stiffness_ratio)
+        if ident is not None:
+            mat = scaled_material(mat, strains, ident["factor"])
         ds = meso_for_scene(scene, mat, strains, cells_per_thickness=cells_per_thickness)
         # the law stands for the ensemble: the micro force is the mean of the replicates
         F_mi[k], W_mi[k], F_sd[k] = micro_mean(stacked, rows)
@@ -246,6 +357,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "meso_wall_time": ("point", wall, {"units": "s", "long_name": "meso solve time"}),
         "meso_cells": ("point", cells, {"units": "1", "long_name": "cells of the meso mesh"}),
         "meso_status": ("point", np.array(status, dtype=str)),
+        "material_factor": ("strain", _factor_on(strains, ident), {
+            "units": "1", "long_name": "factor on the law's pressure in the meso material, "
+            "identified through the meso model on the fitting points (1: the law itself)"}),
     }
     coords = dict(pc, strain=("strain", strains, {"units": "1", "long_name":
                   "transverse strain: thickness reduction / initial thickness"}))
@@ -270,8 +384,21 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "lateral_stiffness_ratio": float(mat.lateral_stiffness_ratio),
         "compared": "plate force of the whole tow (not fitted); the law is fitted to the "
                     "core stress",
+        "identified": int(ident is not None),
     }
+    if ident is not None:
+        attrs.update(identification_points=ident["points"],
+                     identification_passes=ident["passes"],
+                     identification_fit_error=ident["fit_error"])
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _factor_on(strains, ident):
+    """The identified factor at every strain (held below the first positive one)."""
+    if ident is None:
+        return np.ones(strains.size)
+    pos = strains > 0
+    return np.interp(strains, strains[pos], ident["factor"])
 
 
 def micro_mean(stacked, rows):

@@ -138,3 +138,35 @@ def test_a_failed_meso_solve_is_reported_not_averaged(law, cube, result, monkeyp
     assert check_module.error_text(result).startswith(
         f"max relative force error {100 * result.attrs['max_relative_force_error']:.2f} %")
     assert check_figures(res, tmp_path)[0].stat().st_size > 10_000
+
+
+def test_identification_uses_the_fitting_points_and_scales_exactly(cube, monkeypatch):
+    """The meso-identified material: the meso force is homogeneous of degree one in the
+    material's pressure (displacement-controlled plate, secant material), so a law
+    twice as stiff is identified with exactly half the factor, and checks the same;
+    the identification never runs the meso model at a held-out point."""
+    from multiscale_tow.meso import check as check_module
+    small = cube.isel(aspect_ratio=[0, 1], coating_modulus=[0])
+    points = 2 * 3 * 2 * 1
+    law = fit(small, target="core", model="toll")
+    stiff = copy.deepcopy(law)
+    stiff.coefficients = np.array(law.coefficients, float)
+    stiff.coefficients[0, 0] += np.log(2.0)          # toll: the modulus parameter
+    e, at = np.linspace(0.01, 0.05, 5), law.held_out[0]
+    np.testing.assert_allclose(stiff.stress(e, **at), 2 * law.stress(e, **at), rtol=1e-12)
+    real, seen = check_module.apply_factors, []
+
+    def apply_factors(base, factors):          # the scene of each meso solve
+        seen.append(tuple(sorted(factors.items())))
+        return real(base, factors)
+
+    monkeypatch.setattr(check_module, "apply_factors", apply_factors)
+    ident = check_module.identify(law, small, passes=1)
+    held = {tuple(sorted((k, float(v)) for k, v in p.items())) for p in law.held_out}
+    assert held and not held & set(seen)
+    assert len(seen) == 2 * ident["points"] == 2 * (points - len(held))
+    twice = check_module.identify(stiff, small, passes=1)
+    np.testing.assert_allclose(twice["factor"], ident["factor"] / 2, rtol=1e-6)
+    assert twice["fit_error"] == pytest.approx(ident["fit_error"], rel=1e-5)
+    # the factor moves the meso force towards the micro force at the fitting points
+    assert ident["fit_error"] < 0.10
