@@ -158,7 +158,11 @@ def main(argv=None):
         print(f"| {vf:.2f} | {rigid} | {_fmt(mean)} ({_fmt(np.nanmin(w))}–{_fmt(np.nanmax(w))}) | "
               f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(0.58 * mid)}–{_fmt(1.42 * mid)} | "
               f"{_fmt(float(toll(vf, 5)))} / {_fmt(float(toll(vf, 15)))} | {ratio} |")
-    va = effective_va(vf_grid, np.nanmean(rows["wavy"], axis=0))
+    wavy = rows["wavy"]
+    seen = np.isfinite(wavy).any(axis=0)         # Vf a seed reached (not all do at the ends)
+    mean_curve = np.full(vf_grid.shape, np.nan)
+    mean_curve[seen] = np.nanmean(wavy[:, seen], axis=0)
+    va = effective_va(vf_grid, mean_curve)
     table.attrs["effective_Va"] = va
     print(f"\nGutowski's form with V0 = {V0}, β = {BETA} fitted to the wavy model's mean "
           f"curve (Vf 0.55–0.71) by its Va alone: Va = {va:.3f} (AS4: 0.80–0.83)")
