@@ -165,6 +165,10 @@ def _check(args):
         from .plots import check_figures
         for p in check_figures(ds, args.plots):
             print(f"check: plot {p}", file=sys.stderr)
+    if not args.identify and ds.attrs.get("lateral") == "free":
+        print("check: free sides: the core law alone can miss the whole tow's force "
+              "(28-44 % on free random wavy tows); --identify identifies the meso "
+              "material on the fitting points first (run does)", file=sys.stderr)
     if ds.attrs["meso_failed"]:
         print(f"check: {ds.attrs['meso_failed']} meso solve(s) failed: "
               + "; ".join(m for m in ds.meso_status.values if "converged" not in m),
@@ -458,6 +462,13 @@ def describe_check(ds, path=""):
     if sem is not None:
         lines.append(f"standard error of the replicate-mean micro force: {_pct(sem)} of "
                      "its peak (the reference's noise)")
+    if int(a.get("identified", 0)) and "material_factor" in ds:
+        fac = ds.material_factor.values
+        lines.append(f"meso material: the law times a factor of strain ({fac.min():.3g}–"
+                     f"{fac.max():.3g}) identified through the meso model on "
+                     f"{a.get('identification_points', '?')} fitting points, "
+                     f"{a.get('identification_passes', '?')} passes; the fitting points "
+                     f"then within {_check_pct(a, 'identification_fit_error')}")
     try:
         lines.append(summary_table(ds))
     except (KeyError, AttributeError, ValueError):

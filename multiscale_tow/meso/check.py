@@ -385,6 +385,7 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "compared": "plate force of the whole tow (not fitted); the law is fitted to the "
                     "core stress",
         "identified": int(ident is not None),
+        "lateral": base.loading.lateral,
     }
     if ident is not None:
         attrs.update(identification_points=ident["points"],

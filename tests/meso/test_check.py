@@ -84,8 +84,10 @@ def test_check_cli(tmp_path, law, result, capsys):
     out = tmp_path / "check.nc"
     assert main(["check", str(law_path), str(CUBE), "-o", str(out), "--plots",
                  str(tmp_path), "-q"]) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "max relative force error" in text
+    assert "--identify identifies the meso material" in captured.err   # free sides
     with xr.open_dataset(out) as ds:
         assert ds.attrs["max_relative_force_error"] == pytest.approx(
             result.attrs["max_relative_force_error"], rel=1e-12)
