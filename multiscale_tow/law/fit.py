@@ -18,7 +18,9 @@ Parameters depend on the design factors through a log-linear regression,
 (a power law in each factor) and the standardised value otherwise; factors with a
 single level are left out. All coefficients are fitted at once with
 ``scipy.optimize.least_squares`` on log-pressure residuals (≈ relative errors) over
-every design point and strain > 0. Uncertainties are the Gauss–Newton covariance
+every design point and strain > 0; a design point with packing replicates enters as
+its replicates' arithmetic mean (the ensemble's expected pressure: the log of every
+replicate would fit their geometric mean, biased low where the packings scatter). Uncertainties are the Gauss–Newton covariance
 ``s² (JᵀJ)⁻¹``.
 
 Errors are honest: about 20 % of the points are held out (reproducibly) for the
@@ -83,6 +85,34 @@ class Data:
     def rows(self, groups):
         """Rows of the given design points (every replicate)."""
         return np.flatnonzero(np.isin(self.group, groups))
+
+    def means(self, idx):
+        """The design points of rows ``idx``, one row each: their replicates' arithmetic
+        mean pressure (the ensemble's expected pressure, what the cross-validation and
+        the check compare with), and ``idx`` itself where each point has one row.
+
+        Returns ``(data, rows)``: a Data and its row indices to fit. Fitting the log of
+        every replicate instead fits their geometric mean, which lies below the
+        arithmetic one by about exp(σ²/2) where the packings scatter (σ: the std of log
+        p): 22 % at 20 % strain on free random wavy tows (40 replicates), a bias more
+        replicates do not remove."""
+        idx = np.asarray(idx)
+        groups, inverse = np.unique(self.group[idx], return_inverse=True)
+        if len(groups) == len(idx):
+            return self, idx
+        inverse = np.asarray(inverse).ravel()
+        count = np.bincount(inverse, minlength=len(groups)).astype(float)
+
+        def mean(a):
+            out = np.zeros((len(groups),) + a.shape[1:])
+            np.add.at(out, inverse, a[idx])
+            return out / count.reshape((-1,) + (1,) * (a.ndim - 1))
+        first = idx[np.unique(inverse, return_index=True)[1]]
+        return Data(names=self.names, factors=self.factors[first], strain=self.strain,
+                    p=mean(self.p), vf0=mean(self.vf0), width_ratio=mean(self.width_ratio),
+                    counts=self.counts, provenance=self.provenance,
+                    lateral_p=None if self.lateral_p is None else mean(self.lateral_p),
+                    group=groups, replicates=self.replicates), np.arange(len(groups))
 
 
 TARGETS = ("pressure", "stress", "core")
@@ -572,11 +602,13 @@ def _fit_spline(data, idx, reg):
 
 
 def _make_law(model, data, idx, reg):
+    # an ensemble's law is fitted to its design points' replicate means
+    mean, rows = data.means(idx)
     if model == SPLINE:
-        coef, cov = _fit_spline(data, idx, reg)
+        coef, cov = _fit_spline(mean, rows, reg)
         knots = data.strain[data.strain > 0]
     else:
-        coef, cov = _fit_parametric(model, data, idx, reg)
+        coef, cov = _fit_parametric(model, mean, rows, reg)
         knots = None
     X = reg.matrix({n: data.factors[idx, j] for j, n in enumerate(data.names)}, len(idx))
     vf_coef, *_ = np.linalg.lstsq(X, np.log(data.vf0[idx]), rcond=None)

@@ -363,12 +363,33 @@ def test_pointwise_error_comes_with_the_held_out_means_standard_error():
     # mean = the base curve; std over (0.9, 1.0, 1.1) = 0.1 of it; SE = 0.1 / sqrt 3
     se = law.cross_validation["local"]["mean_standard_error"]
     np.testing.assert_allclose(se, 0.1 / np.sqrt(3), rtol=1e-9)
-    # the fit regresses the log of every replicate, so the law is their geometric mean,
-    # (0.9 * 1.0 * 1.1)^(1/3) = 0.99666 of the base curve, and its pointwise error
-    # against the (arithmetic) replicate mean is that shortfall at every strain
+    # the law is fitted to the replicate means, which are the generating curves here:
+    # no pointwise error (the geometric mean would be 0.99666 of them)
     loc = law.cross_validation["local"]
-    np.testing.assert_allclose(loc["median"], 1 - 0.99 ** (1 / 3), rtol=1e-6)
-    np.testing.assert_allclose(loc["max"], 1 - 0.99 ** (1 / 3), rtol=1e-6)
+    assert max(loc["max"]) < 1e-6
+
+
+@pytest.mark.parametrize("model", ["toll", "power", "spline"])
+def test_an_ensemble_law_is_the_arithmetic_replicate_mean(model):
+    """Packings that scatter widely (here by 0.2 and 1.8 times the generating curve):
+    the law is their mean pressure, which a forming code needs, not the geometric mean
+    (0.6 of it) that a fit to the log of every replicate would give."""
+    base = synthetic_cube("toll" if model != "power" else "power", noise=0.0)
+    reps = []
+    for f in (0.2, 1.8):
+        c = base.copy(deep=True)
+        c["force"] = c.force * f
+        reps.append(c)
+    cube = xr.concat(reps, dim="replicate").assign_coords(replicate=[0, 1])
+    for v in ("status", "first_unstable_strain", "width", "volume_fraction"):
+        cube[v] = base[v]
+    law = fit(cube, model=model, hold_out=0)
+    for a in AR:
+        for e in EF:
+            truth = base.force.sel(aspect_ratio=a, fiber_modulus=e).values / 1e-3
+            pred = law.stress(STRAIN, aspect_ratio=a, fiber_modulus=e)
+            np.testing.assert_allclose(pred[1:], truth[1:], rtol=1e-6)
+    assert law.cross_validation["rms_relative_error"] < 1e-6
 
 
 def test_replicates_are_grouped_whatever_the_order_of_the_cube_dimensions():
