@@ -552,7 +552,7 @@ def build_parser():
     p.add_argument("-o", "--output", default="law.json", metavar="LAW.json",
                    help="law file to write (JSON; default: law.json)")
     p.add_argument("--model", default=None,
-                   choices=["power", "exponential", "toll", "spline"],
+                   choices=["power", "exponential", "toll", "spline", "monotone_spline"],
                    help="fit this model only (default: the best by CV error)")
     p.add_argument("--target", default="pressure", choices=["pressure", "stress", "core"],
                    help="pressure = plate force / initial width (default); stress = "

@@ -501,7 +501,8 @@ def write_abaqus(law, path, at, units="SI", strain_max=None, points=21, name="TO
     return [Path(path)]
 
 
-MODEL_CODES = {"power": 1, "exponential": 2, "toll": 3, "spline": 4}
+#: the UMAT's model codes; a monotone spline is a spline there (its values at the knots)
+MODEL_CODES = {"power": 1, "exponential": 2, "toll": 3, "spline": 4, "monotone_spline": 4}
 
 
 def umat_constants(law, at, units="SI"):
@@ -523,7 +524,7 @@ def umat_constants(law, at, units="SI"):
     """
     import warnings
     from scipy.interpolate import PchipInterpolator
-    from .fit import SPLINE, ValidityWarning, MESO_SHEAR_RATIO
+    from .fit import SPLINES, ValidityWarning, MESO_SHEAR_RATIO, knot_values
     scale, _, _ = _units(units)
     emax = float(law.validity["strain"]["max"])
     with warnings.catch_warnings():
@@ -537,10 +538,10 @@ def umat_constants(law, at, units="SI"):
     g = float(lat.get("shear_ratio", MESO_SHEAR_RATIO)) * secant * scale
     head = [float(MODEL_CODES[law.model]), el, g]
     labels = ["model code", "EL", "G"]
-    if law.model == SPLINE:
+    if law.model in SPLINES:
         logp = (law.regressors.matrix(at, 1) @ law.coefficients.T)[0]
         knots = np.concatenate([[0.0], np.asarray(law.knots, float)])
-        vals = np.concatenate([[0.0], np.exp(logp)])
+        vals = np.concatenate([[0.0], knot_values(law, logp)])
         curve = PchipInterpolator(knots, vals)
         slopes = np.concatenate([curve.c[2], [float(curve(knots[-1], nu=1))]])
         k = len(knots)

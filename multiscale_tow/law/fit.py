@@ -55,7 +55,16 @@ from .models import MODELS
 __all__ = ["Law", "LawError", "fit", "fit_all", "prepare"]
 
 SPLINE = "spline"
-ALL_MODELS = tuple(MODELS) + (SPLINE,)
+#: the spline of log-linear regressions of the *increments* of p between the knots:
+#: rising at every factor value by construction (their sum through PCHIP)
+MONOTONE_SPLINE = "monotone_spline"
+SPLINES = (SPLINE, MONOTONE_SPLINE)
+ALL_MODELS = tuple(MODELS) + SPLINES
+SPLINE_FORMULAS = {
+    SPLINE: "log p at strain knots, log-linear in the factors, PCHIP in strain",
+    MONOTONE_SPLINE: "log of the increments of p between strain knots, log-linear in the "
+                     "factors; p at a knot is their sum, PCHIP in strain (rises everywhere)",
+}
 
 
 class LawError(ValueError):
@@ -404,7 +413,7 @@ class Law:
     def _evaluate(self, strain, factors, strict, derivative):
         strain, shape = _flat(strain)
         self._check(strain, factors, strict)
-        if self.model == SPLINE:
+        if self.model in SPLINES:
             return _spline_eval(self, strain, factors, derivative).reshape(shape)
         n = strain.size
         model = MODELS[self.model]
@@ -426,7 +435,7 @@ class Law:
         return 1.0 + self.lateral.get("width_strain_per_strain", 0.0) * np.asarray(strain)
 
     def parameter_table(self):
-        names = (["knot %g" % k for k in self.knots] if self.model == SPLINE
+        names = (["knot %g" % k for k in self.knots] if self.model in SPLINES
                  else list(MODELS[self.model].params))
         se = np.sqrt(np.clip(np.diag(self.covariance), 0, None)).reshape(self.coefficients.shape)
         cols = ["intercept"] + [f"{k}({n})" for n, k in zip(self.regressors.names,
@@ -442,7 +451,7 @@ class Law:
             "model": self.model,
             "target": self.target,
             "formula": (MODELS[self.model].formula if self.model in MODELS else
-                        "log p at strain knots, log-linear in the factors, PCHIP in strain"),
+                        SPLINE_FORMULAS[self.model]),
             "units": {"stress": "Pa", "strain": "1"},
             "parameters": {"names": names, "regressor_columns": cols,
                            "log_coefficients": coef.tolist(), "standard_errors": se.tolist(),
@@ -504,15 +513,22 @@ def _flat(strain):
     return a.ravel(), a.shape
 
 
+def knot_values(law, logs):
+    """p at the knots [Pa] from the regressions' values ``logs`` (..., K): exp of them
+    (``spline``), or the running sum of their exp (``monotone_spline``: increments)."""
+    vals = np.exp(logs)
+    return np.cumsum(vals, axis=-1) if law.model == MONOTONE_SPLINE else vals
+
+
 def _spline_eval(law, strain, factors, derivative):
-    """PCHIP through exp(log p at the knots), one curve per distinct factor set."""
+    """PCHIP through p at the knots, one curve per distinct factor set."""
     logp = law.regressors.matrix(factors, strain.size) @ law.coefficients.T   # (n, K)
     rows, inv = np.unique(logp, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     knots = np.concatenate([[0.0], law.knots])
     out = np.empty(strain.size)
     for r, lp in enumerate(rows):
-        curve = PchipInterpolator(knots, np.concatenate([[0.0], np.exp(lp)]))
+        curve = PchipInterpolator(knots, np.concatenate([[0.0], knot_values(law, lp)]))
         sel = inv == r
         out[sel] = curve(strain[sel], nu=int(derivative))
     return out
@@ -576,10 +592,14 @@ def _starts(model, data, idx):
             (pmax / (vf0 * ((1 - emax) ** -1 - 1)), 1.0)]
 
 
-def _fit_spline(data, idx, reg):
+def _fit_spline(data, idx, reg, increments=False):
     X = reg.matrix({n: data.factors[idx, j] for j, n in enumerate(data.names)}, len(idx))
     mask = data.strain > 0
     raw = data.p[idx][:, mask]
+    if increments:
+        # monotone_spline: the rise of p from the knot before (a mean that falls there,
+        # a rearranging packing, counts as the floor below)
+        raw = np.diff(raw, axis=1, prepend=0.0)
     peak = np.max(raw, axis=1, keepdims=True)
     # a curve that is still ~0 at a knot (a loose tow before it carries load) has no log:
     # floor it at WEIGHT_FLOOR of its peak, and weight each knot's regression like the
@@ -604,8 +624,8 @@ def _fit_spline(data, idx, reg):
 def _make_law(model, data, idx, reg):
     # an ensemble's law is fitted to its design points' replicate means
     mean, rows = data.means(idx)
-    if model == SPLINE:
-        coef, cov = _fit_spline(mean, rows, reg)
+    if model in SPLINES:
+        coef, cov = _fit_spline(mean, rows, reg, increments=model == MONOTONE_SPLINE)
         knots = data.strain[data.strain > 0]
     else:
         coef, cov = _fit_parametric(model, mean, rows, reg)

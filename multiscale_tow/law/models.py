@@ -11,7 +11,9 @@ increasing for positive parameters.
   fibre volume fraction of a tow whose width does not change),
   i.e. p = kE Vf0^n ((1 − ε)^−n − 1); Vf0 is a per-point input.
 * ``spline``: the baseline: a monotone (PCHIP) curve through log-linear
-  regressions of log p at fixed strain knots.
+  regressions of log p at fixed strain knots;
+* ``monotone_spline``: the same through the running sum of log-linear regressions of
+  the increments of p between the knots (rising at every factor value).
 
 >>> import numpy as np
 >>> float(MODELS["power"].stress(np.array([0.5]), np.array([[4.0, 2.0]]))[0])

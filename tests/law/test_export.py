@@ -288,7 +288,8 @@ def _umat_eval(umat, props, strains):
     return np.array([[float(v) for v in ln.split()] for ln in out.splitlines()])
 
 
-@pytest.mark.parametrize("model", ["power", "exponential", "toll", "spline"])
+@pytest.mark.parametrize("model", ["power", "exponential", "toll", "spline",
+                                   "monotone_spline"])
 @pytest.mark.parametrize("units", ["SI", "mm-s-tonne"])
 def test_umat_reproduces_the_law_stress_and_tangent(umat, tmp_path, model, units):
     kind = "power" if model == "power" else "toll"

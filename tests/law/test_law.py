@@ -310,6 +310,32 @@ def test_the_best_law_is_the_best_that_rises():
     assert named.model == "spline" and named.monotone is False
 
 
+def test_the_monotone_spline_rises_where_the_data_fall_and_follows_them_elsewhere():
+    """The spline of the increments between knots: where a curve falls (the dipping
+    cube above) it rises anyway, at the floor; elsewhere it is the data; its sum of
+    increments is the data's where they rise (a monotone cube, to round-off)."""
+    clean = synthetic_cube("toll", noise=0.0)
+    law = fit(clean, model="monotone_spline", hold_out=0)
+    assert law.monotone and law.cross_validation["rms_relative_error"] < 1e-6
+    cube = clean.copy(deep=True)
+    f = cube.force.values.copy()
+    f[..., 9] = 0.5 * (f[..., 8] + f[..., 7])          # below the strain before it
+    cube["force"].values[:] = f
+    dipping = fit(cube, model="monotone_spline", hold_out=0)
+    assert dipping.monotone
+    dense = np.linspace(0, STRAIN.max(), 400)[1:]
+    for a in AR:
+        for e in EF:
+            assert np.all(np.diff(dipping.stress(dense, aspect_ratio=a, fiber_modulus=e)) > 0)
+            assert np.all(dipping.tangent(dense, aspect_ratio=a, fiber_modulus=e) > 0)
+            truth = cube.force.sel(aspect_ratio=a, fiber_modulus=e).values / 1e-3
+            pred = dipping.stress(STRAIN, aspect_ratio=a, fiber_modulus=e)
+            np.testing.assert_allclose(pred[1:9], truth[1:9], rtol=1e-9)
+    again = Law.from_json(dipping.to_json())
+    np.testing.assert_array_equal(again.stress(dense, aspect_ratio=AR[0], fiber_modulus=EF[0]),
+                                  dipping.stress(dense, aspect_ratio=AR[0], fiber_modulus=EF[0]))
+
+
 def _point_of(law_factors):
     return (int(np.flatnonzero(AR == law_factors["aspect_ratio"])[0]),
             int(np.flatnonzero(EF == law_factors["fiber_modulus"])[0]))
