@@ -771,6 +771,7 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
         diverged = not (np.isfinite(rms) and rms <= DIVERGED and np.isfinite(mx))
         scores[m] = {"rms_relative_error": None if diverged else rms,
                      "max_relative_error": None if diverged else mx,
+                     "rms_standard_error": None if diverged else _rms_standard_error(e),
                      "diverged": bool(diverged),
                      "folds": len(folds)}
         if not diverged:
@@ -781,22 +782,56 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
     return laws, scores, data, train, held
 
 
+def _rms_standard_error(e):
+    """Standard error of a cross-validated RMS error from its held-out curves (rows of
+    ``e``): of their mean squared errors, std / √n, through the square root (delta
+    method); NaN with fewer than two curves."""
+    mse = np.nanmean(e ** 2, axis=1)
+    mse = mse[np.isfinite(mse)]
+    if mse.size < 2:
+        return float("nan")
+    rms = float(np.sqrt(mse.mean()))
+    return float(mse.std(ddof=1) / np.sqrt(mse.size) / (2 * max(rms, 1e-300)))
+
+
+#: a spline has a regression per strain knot, a parametric law one per parameter:
+#: the number of log-linear regressions, for the one-standard-error rule
+def _regressions(model, n_knots):
+    return n_knots if model in SPLINES else len(MODELS[model].params)
+
+
+def choose(scores, models, n_knots):
+    """The model ``fit`` picks: among the laws that rise (all, where none does), the one
+    with the fewest regressions whose CV RMS error is within one standard error of the
+    lowest (the one-standard-error rule of cross-validation: a difference the held-out
+    curves cannot resolve does not buy a law with more parameters); ties by the error."""
+    rising = [m for m in models if scores[m]["monotone"]] or list(models)
+    rms = {m: scores[m]["rms_relative_error"] for m in rising
+           if scores[m]["rms_relative_error"] is not None}
+    if not rms:
+        return rising[0]
+    best = min(rms, key=rms.get)
+    se = scores[best].get("rms_standard_error")
+    limit = rms[best] + (se if se is not None and np.isfinite(se) else 0.0)
+    near = [m for m in rms if rms[m] <= limit]
+    return min(near, key=lambda m: (_regressions(m, n_knots), rms[m]))
+
+
 def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.2, seed=0,
         include_irreproducible=False):
     """The best law for a cube or the one named.
 
-    The best is the lowest cross-validated RMS error among the laws that increase
-    monotonically over the fitted points (a forming code needs a loading curve that
-    rises); only when none does, the lowest of all, with ``monotone = False``."""
+    The best is chosen among the laws that increase monotonically over the fitted
+    points (a forming code needs a loading curve that rises; only when none does, among
+    all, with ``monotone = False``) by the one-standard-error rule (:func:`choose`): the
+    simplest whose cross-validated RMS error is within a standard error of the
+    lowest."""
     models = ALL_MODELS if model is None else (model,)
     laws, scores, data, train, held = fit_all(cube, models, target, exclude_unstable,
                                               include_irreproducible, hold_out, seed)
     for m in models:
         scores[m]["monotone"] = bool(check_monotone(laws[m], data, train))
-    rising = [m for m in models if scores[m]["monotone"]] or list(models)
-    best = model or min(rising, key=lambda m: (scores[m]["rms_relative_error"]
-                                               if scores[m]["rms_relative_error"] is not None
-                                               else np.inf))
+    best = model or choose(scores, models, int(np.sum(data.strain > 0)))
     law = laws[best]
     law.target = target
     law.cross_validation = dict(scores[best], model=best, scheme=(

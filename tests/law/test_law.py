@@ -431,3 +431,26 @@ def test_replicates_are_grouped_whatever_the_order_of_the_cube_dimensions():
     assert a.held_out == b.held_out
     np.testing.assert_allclose(a.coefficients, b.coefficients, rtol=1e-9)
     assert a.scatter["max_relative_std"] == pytest.approx(0.05, rel=1e-9)
+
+
+def test_the_choice_is_the_simplest_law_within_one_standard_error():
+    """The one-standard-error rule: a spline (one regression per knot) is chosen over a
+    two-parameter law only when its CV error is lower by more than its standard error;
+    a law that does not rise is never chosen while one rises."""
+    from multiscale_tow.law.fit import choose
+
+    def score(rms, se, monotone=True):
+        return {"rms_relative_error": rms, "rms_standard_error": se, "monotone": monotone}
+    models = ["power", "toll", "spline", "monotone_spline"]
+    scores = {"power": score(0.0455, 0.004), "toll": score(0.0348, 0.004),
+              "spline": score(0.0314, 0.005, monotone=False),
+              "monotone_spline": score(0.0346, 0.006)}
+    assert choose(scores, models, 30) == "toll"            # 3.48 within 3.46 + 0.6
+    scores["toll"] = score(0.0420, 0.004)
+    assert choose(scores, models, 30) == "monotone_spline"  # 4.20 beyond 3.46 + 0.6
+    scores["monotone_spline"] = score(0.0346, float("nan"))
+    assert choose(scores, models, 30) == "monotone_spline"  # no standard error: the lowest
+    # a cube whose spline resolves better than its standard error keeps the spline
+    free = {"power": score(0.0186, 0.0009), "toll": score(0.0146, 0.0007),
+            "spline": score(0.0095, 0.0013), "monotone_spline": score(0.0095, 0.0023)}
+    assert choose(free, models, 20) == "spline"
