@@ -87,8 +87,10 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     # the sweep's own fingerprint (factors, scene, package version, input files' hashes)
     # and what the cube holds: a law, its exports and the check are reused only when
     # made from the same
+    from .law.fit import FIT_REVISION
     key = {"design_fingerprint": design.fingerprint,
-           "points_done": int(cube.attrs.get("points_done", 0))}
+           "points_done": int(cube.attrs.get("points_done", 0)),
+           "fit_revision": FIT_REVISION}
     law_path, mat_path = outdir / "law.json", outdir / "material.json"
     law, fresh = _fit_or_reuse(cube, law_path, key, "pressure")
     if material_target(cube) == "pressure":

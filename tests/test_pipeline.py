@@ -64,6 +64,18 @@ def test_run_reuses_work_only_of_the_same_fingerprint_and_complete_stages(
     assert after["law.json"] == before["law.json"]
     assert after["check.nc"] == before["check.nc"]
     assert after["law.k"] != before["law.k"] and after["law.csv"] != before["law.csv"]
+    # a law made by an older fitting method (another FIT_REVISION) is fitted again,
+    # and its exports and check are made again with it; the cube is kept
+    law_json = json.loads((out / "law.json").read_text())
+    assert law_json["provenance"]["fit_revision"] >= 2
+    law_json["provenance"]["fit_revision"] = 1
+    (out / "law.json").write_text(json.dumps(law_json))
+    run_pipeline(design, out, workers=2, progress=False)
+    refit = _mtimes(out)
+    assert refit["cube.nc"] == after["cube.nc"]
+    for name in ("law.json", "law.k", "check.nc"):
+        assert refit[name] != after[name], name
+    after = refit
     # an upgrade: the old parts are refused, with the reason; --force redoes everything
     monkeypatch.setattr(multiscale_tow, "__version__", "99.0")
     new = Design.from_toml_text(TINY)

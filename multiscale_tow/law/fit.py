@@ -125,6 +125,10 @@ class Data:
 
 
 TARGETS = ("pressure", "stress", "core")
+#: the revision of the fitting method, recorded in a law's provenance by ``run``: a law,
+#: its exports and its check made by another revision are not reused (2: session 9,
+#: replicate means, ``monotone_spline`` and the one-standard-error rule)
+FIT_REVISION = 2
 WEIGHT_FLOOR = 1e-3   #: smallest weight (and floor for the spline's log) relative to a curve's peak
 DIVERGED = 10.0       #: a cross-validated RMS error above this (1,000 %) is reported as diverged
 MESO_SHEAR_RATIO = 0.1   #: stated shear stiffness C66/C22 of the meso material
