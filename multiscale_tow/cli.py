@@ -448,7 +448,7 @@ def _check_pct(attrs, key):
 
 def describe_check(ds, path=""):
     """A check result in words: its errors per point and overall."""
-    from .meso.check import summary_table
+    from .meso.check import identification_text, summary_table
     a = ds.attrs
     lines = [f"{path}: continuum check ({a.get('title', '')})",
              f"law: {a.get('law_model', '?')} ({a.get('law_target', '?')}); points "
@@ -462,13 +462,9 @@ def describe_check(ds, path=""):
     if sem is not None:
         lines.append(f"standard error of the replicate-mean micro force: {_pct(sem)} of "
                      "its peak (the reference's noise)")
-    if int(a.get("identified", 0)) and "material_factor" in ds:
-        fac = ds.material_factor.values
-        lines.append(f"meso material: the law times a factor of strain ({fac.min():.3g}–"
-                     f"{fac.max():.3g}) identified through the meso model on "
-                     f"{a.get('identification_points', '?')} fitting points, "
-                     f"{a.get('identification_passes', '?')} passes; the fitting points "
-                     f"then within {_check_pct(a, 'identification_fit_error')}")
+    ident = identification_text(ds) if "material_factor" in ds else ""
+    if ident:
+        lines.append(f"meso material: {ident}")
     try:
         lines.append(summary_table(ds))
     except (KeyError, AttributeError, ValueError):

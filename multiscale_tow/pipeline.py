@@ -312,7 +312,7 @@ def _local_text(law):
 
 
 def _report(outdir, cube, law, at, times, material, chk):
-    from .meso.check import error_text, summary_table
+    from .meso.check import error_text, identification_text, summary_table
     cv = law.cross_validation
     rows = []
     for name, sc in cv["all_models"].items():
@@ -338,19 +338,12 @@ def _report(outdir, cube, law, at, times, material, chk):
     else:
         material_what = "core stress"
         outline = "outline"
-    ident_text = ""
-    if chk.attrs.get("identified", 0):
-        fac, fit_err = chk.material_factor.values, chk.attrs["identification_fit_error"]
-        ident_text = (
-            " With free sides the meso material is the law times a factor of strain "
-            "identified through the meso model on the "
-            f"{chk.attrs['identification_points']} fitting points only "
-            f"({chk.attrs['identification_passes']} passes; factor {fac.min():.3g}–"
-            f"{fac.max():.3g}, `material_factor` in check.nc; "
-            + (f"the fitting points then within {100 * fit_err:.2f} %)" if np.isfinite(fit_err)
-               else "a meso solve at a fitting point failed in the last pass)")
-            + ": the core strip does not see what confines a free tow as a whole (on "
-            "free random wavy tows the core law alone is 28–44 % below their force).")
+    ident_text = identification_text(chk)
+    if ident_text:
+        ident_text = (f" With free sides the meso material is {ident_text} in check.nc: "
+                      "the core strip does not see what confines a free tow as a whole "
+                      "(on free random wavy tows the core law alone is 28–44 % below "
+                      "their force).")
     text = f"""# multiscale_tow run
 
 Design: {cube.attrs.get('design_kind')} with {cube.attrs['points_done']} points done,

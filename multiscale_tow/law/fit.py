@@ -20,8 +20,8 @@ single level are left out. All coefficients are fitted at once with
 ``scipy.optimize.least_squares`` on log-pressure residuals (≈ relative errors) over
 every design point and strain > 0; a design point with packing replicates enters as
 its replicates' arithmetic mean (the ensemble's expected pressure: the log of every
-replicate would fit their geometric mean, biased low where the packings scatter). Uncertainties are the Gauss–Newton covariance
-``s² (JᵀJ)⁻¹``.
+replicate would fit their geometric mean, biased low where the packings scatter).
+Uncertainties are the Gauss–Newton covariance ``s² (JᵀJ)⁻¹``.
 
 Errors are honest: about 20 % of the points are held out (reproducibly) for the
 continuum check and never used; the remaining points are scored by k-fold
@@ -798,9 +798,9 @@ def _rms_standard_error(e):
     return float(mse.std(ddof=1) / np.sqrt(mse.size) / (2 * max(rms, 1e-300)))
 
 
-#: a spline has a regression per strain knot, a parametric law one per parameter:
-#: the number of log-linear regressions, for the one-standard-error rule
 def _regressions(model, n_knots):
+    """The number of log-linear regressions of a model, for the one-standard-error
+    rule: a spline has one per strain knot, a parametric law one per parameter."""
     return n_knots if model in SPLINES else len(MODELS[model].params)
 
 

@@ -28,7 +28,7 @@ from .mesh import ellipse_outline, polygon_mesh, quarter_outline
 from .solve import compress
 
 __all__ = ["check", "identify", "scaled_material", "select_points", "material_from_law",
-           "meso_for_scene", "CheckError", "error_text"]
+           "meso_for_scene", "CheckError", "error_text", "identification_text"]
 
 
 class CheckError(ValueError):
@@ -115,6 +115,19 @@ def _smooth_log(strains, ratio, weight):
     return np.exp(np.vander(strains / strains.max(), deg + 1) @ c)
 
 
+def _meso_at(law, base, factors, strains, factor=None, *, cells_per_thickness=8,
+             shear_ratio=None, lateral_stiffness_ratio=None):
+    """The meso solve of one design point: its material from the law (times the
+    identified ``factor`` when given) and its scene; returns ``(dataset, material)``."""
+    mat = material_from_law(law, factors, shear_ratio=shear_ratio,
+                            lateral_stiffness_ratio=lateral_stiffness_ratio)
+    if factor is not None:
+        mat = scaled_material(mat, strains, factor)
+    ds = meso_for_scene(apply_factors(base, factors), mat, strains,
+                        cells_per_thickness=cells_per_thickness)
+    return ds, mat
+
+
 def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
              shear_ratio=None, lateral_stiffness_ratio=None, progress=None) -> dict:
     """Inverse identification of the meso material through the meso model, on the
@@ -141,11 +154,9 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
     for k in range(passes + 1):
         meso = np.full_like(micro, np.nan)
         for j, (rows, f) in enumerate(fitting):
-            mat = scaled_material(material_from_law(
-                law, f, shear_ratio=shear_ratio,
-                lateral_stiffness_ratio=lateral_stiffness_ratio), strains, factor)
-            ds = meso_for_scene(apply_factors(base, f), mat, strains,
-                                cells_per_thickness=cells_per_thickness)
+            ds, _ = _meso_at(law, base, f, strains, factor,
+                             cells_per_thickness=cells_per_thickness, shear_ratio=shear_ratio,
+                             lateral_stiffness_ratio=lateral_stiffness_ratio)
             if bool((ds.converged.values == 1).all()):
                 meso[j] = ds.force.values
             if progress is not None:
@@ -297,12 +308,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     F_sd = np.full((n, m), np.nan)
     for k, (rows, f) in enumerate(chosen):
         t0 = time.perf_counter()
-        scene = apply_factors(base, f)
-        mat = material_from_law(law, f, shear_ratio=shear_ratio,
-                                lateral_stiffness_ratio=lateral_stiffness_ratio)
-        if ident is not None:
-            mat = scaled_material(mat, strains, ident["factor"])
-        ds = meso_for_scene(scene, mat, strains, cells_per_thickness=cells_per_thickness)
+        ds, mat = _meso_at(law, base, f, strains, None if ident is None else ident["factor"],
+                           cells_per_thickness=cells_per_thickness, shear_ratio=shear_ratio,
+                           lateral_stiffness_ratio=lateral_stiffness_ratio)
         # the law stands for the ensemble: the micro force is the mean of the replicates
         F_mi[k], W_mi[k], F_sd[k] = micro_mean(stacked, rows)
         F_me[k], W_me[k], C_me[k] = ds.force.values, ds.width.values, ds.contact_width.values
@@ -418,10 +426,25 @@ def error_text(ds) -> str:
     failed = int(a.get("meso_failed", 0))
     err = a["max_relative_force_error"]
     if failed == 0 and np.isfinite(err):
-        return f"max relative force error {100 * err:.2f} % on {n} {a['points']} points"
+        return f"max relative force error {100 * err:.2f} % on {n} points ({a['points']})"
     why = [str(m) for m in ds.meso_status.values if "converged" not in str(m)]
     return (f"max relative force error not measured: {failed} of {n} meso solves failed"
             + (f" ({why[0]})" if why else ""))
+
+
+def identification_text(ds) -> str:
+    """How the meso material of an identified check was made, in words ("" when the
+    law itself was the material)."""
+    a = ds.attrs
+    if not int(a.get("identified", 0)):
+        return ""
+    fac, fit_err = ds.material_factor.values, float(a["identification_fit_error"])
+    return (f"the law times a factor of strain ({fac.min():.3g}–{fac.max():.3g}, "
+            f"`material_factor`) identified through the meso model on the "
+            f"{a['identification_points']} fitting points only "
+            f"({a['identification_passes']} passes; "
+            + (f"the fitting points then within {100 * fit_err:.2f} %)" if np.isfinite(fit_err)
+               else "a meso solve at a fitting point failed in the last pass)"))
 
 
 def _cell(v, width):
