@@ -293,6 +293,10 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         raise CheckError(f"loading.lateral = 'die' with tow.shape = {base.tow.shape!r}: the "
                          "meso model checks a tow in a die only when it is a rectangle "
                          "that fills the die (tow.shape = 'rectangle')")
+    if identify_material and die:
+        raise CheckError("--identify: a tow in a die needs no identified material (the "
+                         "meso model carries the law exactly there, uniaxial strain); "
+                         "check without --identify")
     stacked, names, chosen, held = select_points(law, cube, points)
     strains = cube.strain.values.astype(float)
     ident = None

@@ -119,3 +119,6 @@ def test_the_check_of_a_die_cube_predicts_the_plate_force_from_the_pressure_law(
     law_s = fit(cube, target="stress", model="power")
     with pytest.raises(CheckError, match="'core' or 'pressure'"):
         check(law_s, cube)
+    # an identified material is refused in a die (the meso model carries the law there)
+    with pytest.raises(CheckError, match="needs no identified material"):
+        check(law, cube, identify_material=True)
