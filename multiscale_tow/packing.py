@@ -321,9 +321,15 @@ def boundary_loop(x, d, alpha=None):
         keep = (circ <= alpha) & (area2 > 1e-12 * d * d)
         loop = _outer_loop(simp[keep], cross[keep], x)
         if loop is not None:
-            inside = _inside_polygon(x, x[loop])
-            blocked = set(np.unique(simp[keep])) | set(np.flatnonzero(inside))
-            loop = _attach_spikes(loop, blocked, short, n)
+            # a spike is a filament outside every kept triangle, off the loop and
+            # outside it: only such candidates need the point-in-polygon test
+            free = np.ones(n, bool)
+            free[simp[keep].ravel()] = False
+            free[loop] = False
+            cand = np.flatnonzero(free)
+            if cand.size:
+                cand = cand[~_inside_polygon(x[cand], x[loop])]
+                loop = _attach_spikes(loop, cand, short)
         if loop is not None and hull.issubset(loop):
             return np.array(loop)
         alpha *= 1.25
@@ -340,24 +346,27 @@ def _inside_polygon(pts, poly):
     return cross.sum(axis=1) % 2 == 1
 
 
-def _attach_spikes(loop, covered, short, n):
+def _attach_spikes(loop, spikes, short):
     """Insert one-filament-wide spikes (rows sticking out of the outline) into the loop.
 
     A spike has no triangle, so the alpha shape misses it; the belt runs out along it
-    and back (both sides of the row), as for a single-row tow.
+    and back (both sides of the row), as for a single-row tow. ``spikes``: the
+    filaments that may join it (off every kept triangle, off the loop, outside it);
+    ``short``: the candidate edges (pairs of filament indices).
     """
-    adj = [[] for _ in range(n)]
-    for u, v in short:
-        adj[u].append(v)
-        adj[v].append(u)
-    seen = set(covered) | set(loop)
+    spikes = set(int(i) for i in spikes)
+    adj = {}
+    for u, v in short[np.isin(short, list(spikes)).any(axis=1)]:
+        adj.setdefault(u, []).append(v)
+        adj.setdefault(v, []).append(u)
+    seen = set(loop)
     out = []
     for p in loop:
         out.append(p)
-        stack = [(p, iter(adj[p]))]
+        stack = [(p, iter(adj.get(p, ())))]
         while stack:       # depth-first Euler tour through uncovered filaments
             node, it = stack[-1]
-            nxt = next((c for c in it if c not in seen), None)
+            nxt = next((c for c in it if c in spikes and c not in seen), None)
             if nxt is None:
                 stack.pop()
                 if stack:
@@ -365,7 +374,7 @@ def _attach_spikes(loop, covered, short, n):
                 continue
             seen.add(nxt)
             out.append(nxt)
-            stack.append((nxt, iter(adj[nxt])))
+            stack.append((nxt, iter(adj.get(nxt, ()))))
     # the tour returns to p after each excursion: drop the immediate repeats
     clean = [out[0]] + [b for a, b in zip(out, out[1:]) if b != a]
     if len(clean) > 1 and clean[-1] == clean[0]:
