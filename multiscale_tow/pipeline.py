@@ -146,6 +146,9 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     # fitting points first; in a die the meso model carries the law exactly
     identify = material.target == "core"
     check_key = dict(key, identify=identify)
+    if identify:            # an identification made another way is made again
+        from .meso.check import IDENTIFY_REVISION
+        check_key["identify_revision"] = IDENTIFY_REVISION
     if (not fresh and check_path.exists() and (outdir / "check.png").exists()
             and _stamp(outdir, "check") == check_key):
         _log(f"reusing {check_path}")

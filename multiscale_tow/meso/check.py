@@ -104,27 +104,53 @@ def scaled_material(material: Material, strains, factor) -> Material:
 #: replicates: held-out errors 44 % with the core law, 8.2 / 7.1 % after one pass)
 IDENTIFY_PASSES = 2
 
+#: the identification's method, in ``run``'s reuse key (2: the factor depends on the
+#: tow's aspect ratio too; 1: on strain only)
+IDENTIFY_REVISION = 2
 
-def _smooth_log(strains, ratio, weight):
-    """A quadratic in strain through log ``ratio`` (least squares, weighted by the micro
-    force): the identified factor without the replicate means' noise, strain by strain."""
+
+def _smooth(strains, y, weight):
+    """A quadratic in strain through ``y`` (least squares, weighted by the micro force):
+    the identified terms without the replicate means' noise, strain by strain."""
     w = np.sqrt(np.maximum(weight, 0) / max(float(np.max(weight)), 1e-300))
     deg = min(2, strains.size - 1)
-    A = np.vander(strains / strains.max(), deg + 1) * w[:, None]
-    c, *_ = np.linalg.lstsq(A, np.log(ratio) * w, rcond=None)
-    return np.exp(np.vander(strains / strains.max(), deg + 1) @ c)
+    A = np.vander(strains / strains.max(), deg + 1)
+    c, *_ = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)
+    return A @ c
+
+
+def tow_aspect(scene: Scene) -> float:
+    """The aspect ratio (width / thickness) of a scene's tow: its semi-axes, or the
+    extent of its filaments where it gives them one by one."""
+    t = scene.tow
+    if t.filaments:
+        X = np.asarray(t.filaments, float)
+        return float((np.ptp(X[:, 0]) + t.fiber_diameter) / (np.ptp(X[:, 1]) + t.fiber_diameter))
+    return float(t.semi_axes[0] / t.semi_axes[1])
+
+
+def identified_factor(ident: dict, aspect: float) -> np.ndarray:
+    """The identified factor per strain (those > 0) for a tow of aspect ratio
+    ``aspect``: ``exp(log_factor + aspect_exponent · (log aspect − log reference))``,
+    ``aspect`` held inside the fitting points' range."""
+    lo, hi = ident["aspect_range"]
+    x = np.log(np.clip(aspect, lo, hi) / ident["aspect_reference"])
+    return np.exp(np.log(ident["factor"]) + ident["aspect_exponent"] * x)
 
 
 def _meso_at(law, base, factors, strains, factor=None, *, cells_per_thickness=8,
              shear_ratio=None, lateral_stiffness_ratio=None):
     """The meso solve of one design point: its material from the law (times the
-    identified ``factor`` when given) and its scene; returns ``(dataset, material)``."""
+    identified ``factor`` when given: an array per strain, or the dict of
+    :func:`identify`) and its scene; returns ``(dataset, material)``."""
+    scene = apply_factors(base, factors)
     mat = material_from_law(law, factors, shear_ratio=shear_ratio,
                             lateral_stiffness_ratio=lateral_stiffness_ratio)
+    if isinstance(factor, dict):
+        factor = identified_factor(factor, tow_aspect(scene))
     if factor is not None:
         mat = scaled_material(mat, strains, factor)
-    ds = meso_for_scene(apply_factors(base, factors), mat, strains,
-                        cells_per_thickness=cells_per_thickness)
+    ds = meso_for_scene(scene, mat, strains, cells_per_thickness=cells_per_thickness)
     return ds, mat
 
 
@@ -133,12 +159,18 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
     """Inverse identification of the meso material through the meso model, on the
     **fitting points only** (never the held-out ones).
 
-    The law (fitted to the core stress) is multiplied by a factor r(ε), common to all
-    design points: each pass runs the meso model at every fitting point and multiplies
-    r by Σ F_micro / Σ F_meso over those points, strain by strain, smoothed as a
-    quadratic in ε of log r weighted by the micro force. Returns ``{"strain", "factor",
-    "passes", "points", "fit_error"}`` (``fit_error``: the largest max relative force
-    error at the fitting points with the final factor; NaN where a meso solve failed).
+    The law (fitted to the core stress) is multiplied by a factor r(ε, α) of strain
+    and of the tow's aspect ratio α (what confines a free tow as a whole is its
+    shape): ``log r = log r₀(ε) + b(ε) (log α − log α_ref)``. Each pass runs the meso
+    model at every fitting point; at each strain the ratio Σ F_micro / Σ F_meso over
+    the fitting points of one aspect ratio is regressed log-linearly on log α
+    (weighted by the micro force; with one aspect ratio, b = 0 and r₀ is that ratio),
+    and r is multiplied by the result, smoothed as a weighted quadratic in ε.
+    Returns ``{"strain", "factor" (r₀ at α_ref), "aspect_exponent" (b),
+    "aspect_reference", "aspect_range", "passes", "points", "fit_error"}``
+    (``fit_error``: the largest max relative force error at the fitting points with
+    the final factor; NaN where a meso solve failed). :func:`identified_factor` gives
+    r at a tow's α, held inside the fitting points' range.
     """
     base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
     stacked, _, every, held = select_points(law, cube, "all")
@@ -149,12 +181,19 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
     strains = cube.strain.values.astype(float)
     pos = strains > 0
     micro = np.array([micro_mean(stacked, rows)[0] for rows, _ in fitting])
-    factor = np.ones(int(pos.sum()))
+    log_aspect = np.log([tow_aspect(apply_factors(base, f)) for _, f in fitting])
+    _, group = np.unique(np.round(log_aspect, 9), return_inverse=True)
+    shapes = np.array([log_aspect[group == i].mean() for i in range(group.max() + 1)])
+    ref = float(np.mean(log_aspect))
+    ident = {"strain": strains[pos], "factor": np.ones(int(pos.sum())),
+             "aspect_exponent": np.zeros(int(pos.sum())), "aspect_reference": np.exp(ref),
+             "aspect_range": (float(np.exp(log_aspect.min())), float(np.exp(log_aspect.max()))),
+             "passes": passes, "points": len(fitting)}
     errors = np.full(len(fitting), np.nan)
     for k in range(passes + 1):
         meso = np.full_like(micro, np.nan)
         for j, (rows, f) in enumerate(fitting):
-            ds, _ = _meso_at(law, base, f, strains, factor,
+            ds, _ = _meso_at(law, base, f, strains, ident,
                              cells_per_thickness=cells_per_thickness, shear_ratio=shear_ratio,
                              lateral_stiffness_ratio=lateral_stiffness_ratio)
             if bool((ds.converged.values == 1).all()):
@@ -169,16 +208,33 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
         if not ok.any():
             raise CheckError("meso identification: no meso solve converged at the "
                              "fitting points")
-        total_micro, total_meso = micro[ok][:, pos].sum(0), meso[ok][:, pos].sum(0)
-        good = (total_micro > 0) & (total_meso > 0)
-        if good.sum() < 3:
+        # per aspect ratio: the ratio of the summed forces (the old common factor when
+        # the design has one aspect ratio), then log-linear in log α across them
+        m_mi, m_me = micro[ok][:, pos], meso[ok][:, pos]
+        g = group[ok]
+        tot_mi = np.array([m_mi[g == i].sum(0) for i in np.unique(g)])
+        tot_me = np.array([m_me[g == i].sum(0) for i in np.unique(g)])
+        x = shapes[np.unique(g)] - ref
+        good = (tot_mi > 0) & (tot_me > 0)
+        if good.all(axis=0).sum() < 3:
             raise CheckError("meso identification: fewer than 3 strains with force at "
                              "the fitting points")
-        ratio = np.ones_like(factor)
-        ratio[good] = total_micro[good] / total_meso[good]
-        factor = factor * _smooth_log(strains[pos], ratio, np.where(good, total_micro, 0))
-    return {"strain": strains[pos], "factor": factor, "passes": passes,
-            "points": len(fitting), "fit_error": float(np.max(errors))}
+        y = np.where(good, np.log(np.where(good, tot_mi, 1) / np.where(good, tot_me, 1)), 0)
+        w = np.where(good, tot_mi, 0)
+        c0, c1 = np.zeros(y.shape[1]), np.zeros(y.shape[1])
+        for i in range(y.shape[1]):
+            wi = w[:, i]
+            if x.size > 1 and np.count_nonzero(wi) > 1:
+                A = np.column_stack([np.ones_like(x), x]) * np.sqrt(wi)[:, None]
+                (c0[i], c1[i]), *_ = np.linalg.lstsq(A, y[:, i] * np.sqrt(wi), rcond=None)
+            elif wi.sum() > 0:
+                c0[i] = np.log(tot_mi[:, i][good[:, i]].sum() / tot_me[:, i][good[:, i]].sum())
+        weight = w.sum(0)
+        ident["factor"] = ident["factor"] * np.exp(_smooth(strains[pos], c0, weight))
+        if x.size > 1:
+            ident["aspect_exponent"] = ident["aspect_exponent"] + _smooth(strains[pos], c1,
+                                                                          weight)
+    return dict(ident, fit_error=float(np.max(errors)))
 
 
 def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thickness=8):
@@ -312,7 +368,7 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     F_sd = np.full((n, m), np.nan)
     for k, (rows, f) in enumerate(chosen):
         t0 = time.perf_counter()
-        ds, mat = _meso_at(law, base, f, strains, None if ident is None else ident["factor"],
+        ds, mat = _meso_at(law, base, f, strains, ident,
                            cells_per_thickness=cells_per_thickness, shear_ratio=shear_ratio,
                            lateral_stiffness_ratio=lateral_stiffness_ratio)
         # the law stands for the ensemble: the micro force is the mean of the replicates
@@ -324,6 +380,9 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         wall[k] = time.perf_counter() - t0
         if progress is not None:
             progress(k + 1, n)
+    point_factor = np.array([
+        _factor_on(strains, ident, None, values=ident and identified_factor(
+            ident, tow_aspect(apply_factors(base, f)))) for _, f in chosen]).reshape(n, m)
     dF = np.abs(F_me - F_mi)
     peak = np.nanmax(np.abs(F_mi), axis=1)
     max_err = np.nanmax(dF, axis=1) / peak
@@ -369,9 +428,17 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "meso_wall_time": ("point", wall, {"units": "s", "long_name": "meso solve time"}),
         "meso_cells": ("point", cells, {"units": "1", "long_name": "cells of the meso mesh"}),
         "meso_status": ("point", np.array(status, dtype=str)),
-        "material_factor": ("strain", _factor_on(strains, ident), {
+        "material_factor": ("strain", _factor_on(strains, ident, ident and "factor"), {
             "units": "1", "long_name": "factor on the law's pressure in the meso material, "
-            "identified through the meso model on the fitting points (1: the law itself)"}),
+            "identified through the meso model on the fitting points, at the reference "
+            "aspect ratio (1: the law itself)"}),
+        "material_factor_aspect_exponent": (
+            "strain", _factor_on(strains, ident, ident and "aspect_exponent", 0.0), {
+                "units": "1", "long_name": "d log(material factor) / d log(aspect ratio) "
+                "of the identified factor (0: the law itself, or one aspect ratio)"}),
+        "point_material_factor": (S, point_factor, {
+            "units": "1", "long_name": "the factor on the law's pressure in this point's "
+            "meso material (material_factor at its aspect ratio)"}),
     }
     coords = dict(pc, strain=("strain", strains, {"units": "1", "long_name":
                   "transverse strain: thickness reduction / initial thickness"}))
@@ -402,16 +469,19 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     if ident is not None:
         attrs.update(identification_points=ident["points"],
                      identification_passes=ident["passes"],
-                     identification_fit_error=ident["fit_error"])
+                     identification_fit_error=ident["fit_error"],
+                     identification_aspect_reference=ident["aspect_reference"],
+                     identification_aspect_range=np.array(ident["aspect_range"]))
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _factor_on(strains, ident):
-    """The identified factor at every strain (held below the first positive one)."""
+def _factor_on(strains, ident, key, default=1.0, values=None):
+    """An identified term (``ident[key]``, or ``values``) at every strain, held below
+    the first positive one; ``default`` without an identification."""
     if ident is None:
-        return np.ones(strains.size)
+        return np.full(strains.size, default)
     pos = strains > 0
-    return np.interp(strains, strains[pos], ident["factor"])
+    return np.interp(strains, strains[pos], ident[key] if values is None else values)
 
 
 def micro_mean(stacked, rows):
@@ -442,9 +512,14 @@ def identification_text(ds) -> str:
     a = ds.attrs
     if not int(a.get("identified", 0)):
         return ""
-    fac, fit_err = ds.material_factor.values, float(a["identification_fit_error"])
-    return (f"the law times a factor of strain ({fac.min():.3g}–{fac.max():.3g}, "
-            f"`material_factor`) identified through the meso model on the "
+    fit_err = float(a["identification_fit_error"])
+    fac = (ds.point_material_factor.values if "point_material_factor" in ds
+           else ds.material_factor.values)
+    lo, hi = np.asarray(a.get("identification_aspect_range", (1.0, 1.0)), float)
+    of = ("strain and of the tow's aspect ratio" if hi > lo * (1 + 1e-9) else "strain")
+    return (f"the law times a factor of {of} ({np.nanmin(fac):.3g}–{np.nanmax(fac):.3g} "
+            f"at the checked points, `point_material_factor`) identified through the "
+            f"meso model on the "
             f"{a['identification_points']} fitting points only "
             f"({a['identification_passes']} passes; "
             + (f"the fitting points then within {100 * fit_err:.2f} %)" if np.isfinite(fit_err)

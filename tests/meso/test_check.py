@@ -166,9 +166,41 @@ def test_identification_uses_the_fitting_points_and_scales_exactly(cube, monkeyp
     ident = check_module.identify(law, small, passes=1)
     held = {tuple(sorted((k, float(v)) for k, v in p.items())) for p in law.held_out}
     assert held and not held & set(seen)
-    assert len(seen) == 2 * ident["points"] == 2 * (points - len(held))
+    assert len(set(seen)) == ident["points"] == points - len(held)
     twice = check_module.identify(stiff, small, passes=1)
     np.testing.assert_allclose(twice["factor"], ident["factor"] / 2, rtol=1e-6)
     assert twice["fit_error"] == pytest.approx(ident["fit_error"], rel=1e-5)
     # the factor moves the meso force towards the micro force at the fitting points
     assert ident["fit_error"] < 0.10
+
+
+def test_identification_follows_a_confinement_that_depends_on_the_tow_shape(cube):
+    """Free tows of another shape are confined otherwise, and the core law does not
+    know the shape: micro forces multiplied by (α/α_ref)^0.5 (α the aspect ratio) are
+    identified with an aspect exponent 0.5 above the unscaled cube's, the held-out
+    point gets the factor of its own α, and a fitting point's error stays as small."""
+    from multiscale_tow.meso import check as check_module
+    small = cube.isel(aspect_ratio=[0, 2], coating_modulus=[0])
+    law = fit(small, target="core", model="toll")
+    plain = check_module.identify(law, small, passes=1)
+    alpha = small.aspect_ratio / plain["aspect_reference"]
+    scaled = small.copy()
+    scaled["force"] = small.force * alpha ** 0.5
+    shaped = check_module.identify(law, scaled, passes=1)
+    assert plain["aspect_range"] == pytest.approx((float(small.aspect_ratio.min()),
+                                                   float(small.aspect_ratio.max())), rel=1e-12)
+    np.testing.assert_allclose(shaped["aspect_exponent"] - plain["aspect_exponent"], 0.5,
+                               atol=0.02)
+    np.testing.assert_allclose(shaped["factor"], plain["factor"], rtol=0.05)
+    assert shaped["fit_error"] < plain["fit_error"] + 0.01
+    # the checked point's material factor is the identified one at its own aspect ratio
+    res = check(law, scaled, 1, identify_material=True)
+    at = float(res.aspect_ratio[0])
+    base = check_module.Scene.from_toml_text(scaled.attrs["base_scene"])
+    own = check_module.tow_aspect(check_module.apply_factors(base, {"aspect_ratio": at}))
+    assert own == pytest.approx(at, rel=1e-9)
+    expected = check_module.identified_factor(
+        {**shaped, "factor": res.material_factor.values[1:],
+         "aspect_exponent": res.material_factor_aspect_exponent.values[1:]}, own)
+    np.testing.assert_allclose(res.point_material_factor.values[0, 1:], expected, rtol=1e-12)
+    assert res.attrs["max_relative_force_error"] < 0.15
