@@ -224,7 +224,10 @@ def check_no_overlap(x, d, where="filaments"):
 def filaments(scene: Scene) -> np.ndarray:
     """The modelled centres of a scene (the quarter's or the full tow's) [m]."""
     a, b = scene.tow.semi_axes
-    d = scene.tow.fiber_diameter
+    # the sections' envelopes (contact.waviness_envelope) are what touch and are packed;
+    # the fibres' own Vf is the target, so the envelopes' is that times their area ratio
+    d = scene.contact_diameter
+    vf = scene.tow.volume_fraction * (d / scene.tow.fiber_diameter) ** 2
     quarter = scene.tow.symmetry == "quarter"
     path = scene.filaments_path()
     if path is not None:
@@ -240,7 +243,7 @@ def filaments(scene: Scene) -> np.ndarray:
         # ... but no more than lets the packer reach the target (discs of d + gap at an
         # area fraction of at most 0.72)
         h = scene.contact.waviness_height
-        inner = scene.tow.volume_fraction * a * b / ((a - d / 2) * (b - d / 2))
+        inner = vf * a * b / ((a - d / 2) * (b - d / 2))
         room = d * (math.sqrt(0.72 / inner) - 1)
         gap = max(0.0, min(WAVY_MIN_GAP * h, room))
     gaps = []
@@ -260,7 +263,7 @@ def filaments(scene: Scene) -> np.ndarray:
     for gap in gaps:
         try:
             # the last try (no gap left to give up) restarts a jammed relaxation
-            return random(a, b, d, scene.tow.volume_fraction, scene.tow.seed, quarter,
+            return random(a, b, d, vf, scene.tow.seed, quarter,
                           min_gap=gap, shape=shape,
                           restarts=PACKER_RESTARTS if gap == gaps[-1] else 0)
         except SceneError:

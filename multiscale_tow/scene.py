@@ -68,6 +68,7 @@ class Contact:
     plate_friction: float = 0.0              #: Coulomb μ between plate and filaments (0: frictionless plate, paper)
     waviness_height: float = 0.0             #: [m] law "wavy": the gap that bending of the fibre takes up
     waviness_span: float = 0.0               #: [m] law "wavy": span between contacts along the fibre (at that gap)
+    waviness_envelope: float = 1.0           #: law "wavy": diameter at which two sections touch / fibre diameter (1: the bare fibre)
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,7 @@ _RANGES = {
     ("contact", "plate_friction"): (0.0, 10.0, True),
     ("contact", "waviness_height"): (0.0, None, True),
     ("contact", "waviness_span"): (0.0, None, True),
+    ("contact", "waviness_envelope"): (1.0, 1.5, True),
     ("loading", "final_strain"): (0.0, 0.6, False),
     ("loading", "increments"): (1, 100000, True),
     ("loading", "stop_at_coating_stress"): (0.0, None, True),
@@ -252,6 +254,14 @@ class Scene:
               else self.fiber.poisson_ratio)
         return e, nu
 
+    @property
+    def contact_diameter(self) -> float:
+        """The diameter of a filament's section in the contact geometry [m]: the fibre
+        diameter, times ``contact.waviness_envelope`` for the wavy law (the envelope of
+        a wavy fibre's section; Vf is always counted with the fibre diameter)."""
+        c = self.contact
+        return self.tow.fiber_diameter * (c.waviness_envelope if c.law == "wavy" else 1.0)
+
     def filaments_path(self) -> Path | None:
         if not self.tow.filaments:
             return None
@@ -293,9 +303,15 @@ class Scene:
                                  f"{', '.join(map(repr, _OUTPUT_FIELDS))}")
         if self.tow.packing == "random" and not self.tow.filaments:
             limit = _RANDOM_VF_LIMIT
-            if self.tow.volume_fraction > limit:
+            # the packer places the sections' envelopes (contact.waviness_envelope)
+            scale = (self.contact_diameter / self.tow.fiber_diameter) ** 2
+            if self.tow.volume_fraction * scale > limit:
                 raise SceneError(f"tow.volume_fraction = {self.tow.volume_fraction} is above "
-                                 f"what the random packing reaches (at most {limit})")
+                                 f"what the random packing reaches (at most {limit}"
+                                 + (f" / {scale:.4g} = {limit / scale:.4g} with "
+                                    "contact.waviness_envelope = "
+                                    f"{self.contact.waviness_envelope}" if scale != 1 else "")
+                                 + ")")
         path = self.filaments_path()
         if path is not None and not path.is_file():
             raise SceneError(f"tow.filaments = {self.tow.filaments!r}: file {str(path)!r} "
@@ -306,10 +322,11 @@ class Scene:
         c, d = self.contact, self.tow.fiber_diameter
         h, span = c.waviness_height, c.waviness_span
         if c.law != "wavy":
-            if h > 0 or span > 0:
+            if h > 0 or span > 0 or c.waviness_envelope != 1.0:
                 raise SceneError(f"contact.waviness_height = {h}, contact.waviness_span = "
-                                 f"{span}: waviness needs contact.law = 'wavy' (law is "
-                                 f"{c.law!r})")
+                                 f"{span}, contact.waviness_envelope = "
+                                 f"{c.waviness_envelope}: waviness needs contact.law = "
+                                 f"'wavy' (law is {c.law!r})")
             return
         if not h > 0 or not span > 0:
             raise SceneError(f"contact.law = 'wavy' needs contact.waviness_height > 0 and "

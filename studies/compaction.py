@@ -9,11 +9,16 @@ Va = 0.80–0.83, Toll's power law p ∝ Vf^n (n = 5–15) through Gutowski's mi
 at Vf 0.60, and the seed's rigid-disc model on the same packings.
 
     python studies/compaction.py [--seeds 3] [--out studies/out/compaction]
-        [--coating THICKNESS MODULUS] [--friction MU]
+        [--coating THICKNESS MODULUS] [--friction MU] [--calibrate]
 
 ``--coating`` gives the tows a sizing belt (the main job's design has one), to see
 what the belt adds to the dry bundle that Gutowski's law describes. ``--friction``
 gives the filaments Coulomb friction μ at their contacts (both models; default 0).
+``--calibrate`` then runs the wavy model once more with one global geometric
+calibration: the sections' envelope ``contact.waviness_envelope = √(Va_model / Va)``,
+where Va_model is the first run's effective Va (Gutowski's form with V0 and β kept,
+fitted to the model's own mean curve by its Va alone) and Va = 0.815 AS4's. It maps
+the random section's own packing limit onto AS4's; nothing else is changed or fitted.
 
 Prints the table of the README and writes ``compaction.nc`` and ``compaction.png``.
 """
@@ -48,10 +53,11 @@ def toll(vf, n, vf_ref=0.60):
 
 
 def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, increments=30,
-          lateral="die", shape="rectangle", coating=None, friction=0.0):
+          lateral="die", shape="rectangle", coating=None, friction=0.0, envelope=1.0):
     """The compaction scene of one packing seed; ``coating = (thickness [m], modulus
     [Pa])`` gives it a sizing belt (dry, none, by default), ``friction`` Coulomb μ
-    between the filaments (0, frictionless, by default)."""
+    between the filaments (0, frictionless, by default), ``envelope`` the wavy
+    sections' ``contact.waviness_envelope`` (1, the bare fibre, by default)."""
     from multiscale_tow import Scene
     changes = {"tow.fiber_diameter": D, "tow.semi_axes": list(semi_axes),
                "tow.packing": "random", "tow.volume_fraction": V0, "tow.seed": seed,
@@ -64,7 +70,8 @@ def scene(seed, law="wavy", semi_axes=(0.2e-3, 0.05e-3), final_strain=0.3, incre
         changes["coating.modulus"] = coating[1]
     if law == "wavy":
         changes.update({"contact.law": "wavy", "contact.waviness_height": HEIGHT,
-                        "contact.waviness_span": BETA * HEIGHT})
+                        "contact.waviness_span": BETA * HEIGHT,
+                        "contact.waviness_envelope": envelope})
     return Scene.paper().replace(changes)
 
 
@@ -98,6 +105,10 @@ def main(argv=None):
                          "none, a dry tow as Gutowski's)")
     ap.add_argument("--friction", type=float, default=0.0, metavar="MU",
                     help="Coulomb friction between the filaments (default 0)")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="then the wavy model again with its sections' envelope mapping "
+                         "the model's effective Va onto AS4's 0.815 (one global "
+                         "geometric calibration)")
     args = ap.parse_args(argv)
     from multiscale_tow import SceneError
     try:
@@ -107,16 +118,15 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     vf_grid = np.linspace(0.52, 0.72, 41)
-    rows = {}
-    runs = []
-    for law in ("wavy", "linear"):
+    def curves_of(law, envelope=1.0):
         curves = []
         for seed in range(args.seeds):
             t0 = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ds = solve(scene(seed, law, increments=args.increments,
-                                 coating=args.coating, friction=args.friction),
+                                 coating=args.coating, friction=args.friction,
+                                 envelope=envelope),
                            progress=False)
             wall = time.perf_counter() - t0
             reached = float(np.nanmax(np.where(ds.converged.values.astype(bool),
@@ -125,10 +135,12 @@ def main(argv=None):
                   f"{ds.sizes['strain']} increments, Vf {float(ds.volume_fraction[0]):.3f} -> "
                   f"{reached:.3f}, {ds.attrs['filaments_modelled']} filaments, {wall:.1f} s, "
                   f"method switch at "
-                  f"{ds.attrs.get('method_switch_increment') or 'never'}")
+                  f"{ds.attrs.get('method_switch_increment') or 'never'}"
+                  + (f", envelope {envelope:.4f} d" if envelope != 1.0 else ""))
             curves.append(pressure_at(ds, vf_grid))
-            runs.append((law, seed, ds.attrs["status"], wall))
-        rows[law] = np.array(curves)
+        return np.array(curves)
+
+    rows = {law: curves_of(law) for law in ("wavy", "linear")}
     table = xr.Dataset(
         {"pressure_wavy": (("seed", "volume_fraction"), rows["wavy"], {"units": "Pa"}),
          "pressure_rigid": (("seed", "volume_fraction"), rows["linear"], {"units": "Pa"}),
@@ -166,6 +178,36 @@ def main(argv=None):
     table.attrs["effective_Va"] = va
     print(f"\nGutowski's form with V0 = {V0}, β = {BETA} fitted to the wavy model's mean "
           f"curve (Vf 0.55–0.71) by its Va alone: Va = {va:.3f} (AS4: 0.80–0.83)")
+    if args.calibrate:
+        envelope = math.sqrt(va / VA_MID)
+        print(f"\none global calibration: the sections' envelope √({va:.3f} / {VA_MID}) = "
+              f"{envelope:.4f} d (contact.waviness_envelope), nothing else changed\n")
+        rows["calibrated"] = curves_of("wavy", envelope)
+        table["pressure_calibrated"] = (("seed", "volume_fraction"), rows["calibrated"],
+                                        {"units": "Pa", "waviness_envelope": envelope})
+        print("\n| Vf | wavy model | calibrated (envelope "
+              f"{envelope:.4f} d; mean, min–max) | Gutowski, Va 0.83–0.80 | "
+              "calibrated / Gutowski band |")
+        print("|---|---|---|---|---|")
+        for vf in VF_TABLE:
+            i = int(np.argmin(np.abs(vf_grid - vf)))
+            w, c = rows["wavy"][:, i], rows["calibrated"][:, i]
+            lo, hi = gutowski(vf, VA_BAND[1]), gutowski(vf, VA_BAND[0])
+            mw = np.nanmean(w) if np.isfinite(w).any() else np.nan
+            mc = np.nanmean(c) if np.isfinite(c).any() else np.nan
+            ratio = (f"{mc / hi:.2f}–{mc / lo:.2f}" if np.isfinite(mc) else "not reached")
+            span = (f"({_fmt(np.nanmin(c))}–{_fmt(np.nanmax(c))})" if np.isfinite(mc) else "")
+            print(f"| {vf:.2f} | {_fmt(mw)} | {_fmt(mc)} {span} | {_fmt(lo)}–{_fmt(hi)} | "
+                  f"{ratio} |")
+        cal = rows["calibrated"]
+        seen_c = np.isfinite(cal).any(axis=0)
+        mean_c = np.full(vf_grid.shape, np.nan)
+        mean_c[seen_c] = np.nanmean(cal[:, seen_c], axis=0)
+        va_c = effective_va(vf_grid, mean_c)
+        table.attrs.update(waviness_envelope=envelope, effective_Va_calibrated=va_c)
+        print(f"\nthe calibrated model's effective Va (the same fit): {va_c:.3f} "
+              f"(the mapping aims at {VA_MID})")
+        table.to_netcdf(out / "compaction.nc")
     what = ("dry AS4 tow" if not args.coating else
             f"AS4 tow, {args.coating[0] * 1e6:g} µm / {args.coating[1] / 1e9:g} GPa belt")
     if args.friction:
@@ -202,6 +244,9 @@ def _plot(vf, rows, path, what="dry AS4 tow"):
         ax.plot(vf, toll(vf, n), "k" + ls, lw=1, label=f"Toll, n = {n} (through Gutowski at 0.60)")
     for k, curve in enumerate(rows["wavy"]):
         ax.plot(vf, curve, "C0", lw=1.5, label="wavy model (random packings)" if k == 0 else None)
+    for k, curve in enumerate(rows.get("calibrated", ())):
+        ax.plot(vf, curve, "C2", lw=1.5, label="wavy, section envelope (one global "
+                "calibration)" if k == 0 else None)
     for k, curve in enumerate(rows["linear"]):
         ax.plot(vf, curve, "C3", lw=1.5, label="rigid discs (seed model)" if k == 0 else None)
     ax.set_yscale("log")

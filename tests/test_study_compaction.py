@@ -48,3 +48,12 @@ def test_friction_is_off_unless_given_and_a_bad_one_is_refused(capsys):
         mod.main(["--friction", "-0.2", "--out", "unused"])
     assert exc.value.code == 2
     assert "contact.friction" in capsys.readouterr().err
+
+
+def test_the_envelope_is_the_bare_fibre_unless_given():
+    mod = _module()
+    assert mod.scene(0).contact.waviness_envelope == 1.0
+    wide = mod.scene(0, envelope=1.0326)
+    assert wide.contact.waviness_envelope == 1.0326
+    assert math.isclose(wide.contact_diameter, 1.0326 * mod.D, rel_tol=1e-15)
+    assert wide.replace({"contact.waviness_envelope": 1.0}) == mod.scene(0)

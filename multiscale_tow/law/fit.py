@@ -288,14 +288,15 @@ def physics_provenance(cube) -> dict:
     out = {"contact_law": law}
     if law == "wavy":
         wav = {}
-        for key in ("waviness_height", "waviness_span"):
+        for key, units in (("waviness_height", "m"), ("waviness_span", "m"),
+                           ("waviness_envelope", "1")):
             coord = f"contact.{key}"
             if coord in cube.coords:
                 vals = np.asarray(cube[coord].values, float)
                 wav[key] = {"min": float(vals.min()), "max": float(vals.max()),
-                            "units": "m", "design_factor": True}
+                            "units": units, "design_factor": True}
             elif key in cube.attrs:
-                wav[key] = {"value": float(cube.attrs[key]), "units": "m"}
+                wav[key] = {"value": float(cube.attrs[key]), "units": units}
         out["waviness"] = wav
         out["physics"] = ("wavy-fibre contacts: bending of the fibre between contacts "
                           "(Gutowski's beam geometry), then the line contact")

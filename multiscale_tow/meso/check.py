@@ -243,7 +243,7 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
     X = model.X
     centre = (0.0, 0.0) if model.quarter else (
         0.5 * (X[:, 0].max() + X[:, 0].min()), 0.5 * (X[:, 1].max() + X[:, 1].min()))
-    t = scene.tow
+    t, dc = scene.tow, scene.contact_diameter      # the sections' outer extent
     if scene.loading.lateral == "die":
         # in a die the tow is a rectangle between rigid walls: the continuum is the
         # rectangle of the die (walls at the filaments' initial extent), under the plate
@@ -252,17 +252,17 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
                              "meso model holds the whole side of a rectangular tow at the "
                              "die's wall, it has no wall contact for a tow that first "
                              "spreads into the die (use tow.shape = 'rectangle')")
-        right = float(X[:, 0].max()) + t.fiber_diameter / 2 - centre[0]
-        top = float(X[:, 1].max()) + t.fiber_diameter / 2 - centre[1]
+        right = float(X[:, 0].max()) + dc / 2 - centre[0]
+        top = float(X[:, 1].max()) + dc / 2 - centre[1]
         poly = np.array([[0.0, 0.0], [right, 0.0], [right, top], [0.0, top]])
         mesh = polygon_mesh(poly, top / cells_per_thickness)
         return compress(mesh, material, strains, top=top, wall=right)
     if t.packing == "random" or t.filaments or scene.contact.law == "wavy":
         # a disordered packing's upper envelope is a staircase of single filaments: the
         # continuum is the ellipse that envelops it (where the tow's Vf is measured)
-        poly = ellipse_outline(X, t.fiber_diameter, centre)
+        poly = ellipse_outline(X, dc, centre)
     else:
-        poly = quarter_outline(X, t.fiber_diameter, centre)
+        poly = quarter_outline(X, dc, centre)
     top = float(poly[:, 1].max())
     mesh = polygon_mesh(poly, top / cells_per_thickness)
     return compress(mesh, material, strains, top=top)

@@ -215,13 +215,14 @@ class WavyContact:
     True
     """
 
-    def __init__(self, d, modulus, height, span, k, band=WAVY_BAND):
-        self.d = d
+    def __init__(self, d, modulus, height, span, k, band=WAVY_BAND, bending_diameter=None):
+        self.d = d                       # where the sections touch (the envelope)
         self.height = height
         self.span = span
         self.beta = span / height
         self.k = k
-        inertia = math.pi * d ** 4 / 64
+        bd = d if bending_diameter is None else bending_diameter    # the fibre that bends
+        inertia = math.pi * bd ** 4 / 64
         self.c_bend = 192.0 * modulus * inertia / self.beta ** 4    # [N m]
         self.g_c = (self.c_bend / k) ** 0.25                        # [m]
         self.k_rest = self.c_bend / (height ** 4 + self.g_c ** 4)   # K(a₀) [N/m²]

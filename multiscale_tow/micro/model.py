@@ -458,7 +458,7 @@ def _from_full_edges(edges, owner, sign, mult, s_ref, bonded):
 
 def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
     """The model of a scene; ``X`` overrides the packing's centres (tests)."""
-    d = scene.tow.fiber_diameter
+    d = scene.contact_diameter      # the fibre, or its wavy section's envelope
     if X is None:
         X = packing.filaments(scene)
     X = np.asarray(X, dtype=float)
@@ -511,7 +511,8 @@ def build_model(scene: Scene, X: np.ndarray | None = None) -> Model:
         rods = _empty_pairs()
     johnson = JohnsonContact(d, e, nu, k_sep) if scene.contact.law == "johnson" else None
     wavy = (WavyContact(d, scene.fiber.modulus, scene.contact.waviness_height,
-                        scene.contact.waviness_span, k) if wavy_law else None)
+                        scene.contact.waviness_span, k,
+                        bending_diameter=scene.tow.fiber_diameter) if wavy_law else None)
     return Model(scene=scene, X=X, on_x=on_x, on_y=on_y, mult=mult, quarter=quarter,
                  rods=rods, bonded=bonded, d=d, k=k,
                  rod_stiffness=scene.coating.modulus * h, johnson=johnson,

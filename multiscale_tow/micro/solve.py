@@ -369,7 +369,8 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
         rec["plate_contacts"] = int(prob.on_top.sum())
     rec["thickness"], rec["width"] = thickness, width
     area = packing.envelope_area(width, thickness, model.scene.tow.shape)
-    rec["volume_fraction"] = model.full_count * np.pi * d * d / 4 / area
+    df = model.scene.tow.fiber_diameter      # Vf counts the fibres, not their envelopes
+    rec["volume_fraction"] = model.full_count * np.pi * df * df / 4 / area
     r, s, _, dphi = model.pair_terms(pairs, x, energy=False)[:4]
     touching = model.in_contact(s, dphi, beyond_round_off=True)
     rec["contacts"] = int(round(share * float(pairs.w[touching].sum())))
@@ -407,7 +408,7 @@ def _record(model, prob, u, rep, iters, substeps, cutbacks, converged):
     # ellipse, which a compressed tow is not)
     xc = 0.0 if model.quarter else 0.5 * (model.X[:, 0].max() + model.X[:, 0].min())
     inside = np.abs(x[:, 0] - xc) < h
-    fibre = np.pi * d * d / 4 * float(np.sum(1.0 / model.mult[inside]))
+    fibre = np.pi * df * df / 4 * float(np.sum(1.0 / model.mult[inside]))
     strip = h * prob.top if model.quarter else 2 * h * (prob.top - prob.bottom)
     rec["core_volume_fraction"] = fibre / strip
     if prob.rods.size:

@@ -183,4 +183,5 @@ def assemble(design, points, parts) -> xr.Dataset:
     if base.contact.law == "wavy":
         attrs["waviness_height"] = float(base.contact.waviness_height)
         attrs["waviness_span"] = float(base.contact.waviness_span)
+        attrs["waviness_envelope"] = float(base.contact.waviness_envelope)
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -320,3 +320,40 @@ def test_a_dry_wavy_tow_with_friction_completes_a_30_percent_compaction():
     f = ds.force.values
     assert np.abs(f - ds.bottom_force.values).max() < 1e-4 * f.max()
     assert f[-1] > 10 * f[5] > 0
+
+
+def test_the_section_envelope_is_a_wider_contact_geometry_with_the_fibres_own_bending():
+    """contact.waviness_envelope = s: the sections touch, are packed and meet the plates
+    at s d, the fibre bends as itself and Vf counts the fibres. Compared with a scene
+    built the other way (the key off): fibres of diameter s d, with the axial modulus
+    E / s⁴ (the same E I) and the contact modulus kept by the transverse pair, packed
+    at Vf s² — the same forces, and Vf lower by s²."""
+    s = 1.04
+    env = wavy_scene(**{"contact.waviness_envelope": s, "coating.thickness": 0.0,
+                        "loading.increments": 6})
+    assert env.contact_diameter == pytest.approx(s * D, rel=1e-15)
+    other = env.replace({"contact.waviness_envelope": 1.0, "tow.fiber_diameter": s * D,
+                         "fiber.modulus": E / s ** 4, "fiber.transverse_modulus": E,
+                         "tow.volume_fraction": 0.5 * s * s})
+    a, b = solve(env, progress=False), solve(other, progress=False)
+    for ds in (a, b):
+        assert ds.attrs["status"] == "completed", ds.attrs["message"]
+    assert a.attrs["filaments_modelled"] == b.attrs["filaments_modelled"]
+    np.testing.assert_allclose(a.force.values, b.force.values, rtol=1e-9,
+                               atol=1e-12 * float(np.abs(b.force).max()))
+    np.testing.assert_allclose(a.width.values, b.width.values, rtol=1e-12)
+    np.testing.assert_allclose(a.volume_fraction.values * s * s, b.volume_fraction.values,
+                               rtol=1e-12)
+    assert a.volume_fraction.values[0] == pytest.approx(0.5, abs=0.06)
+    # and a wider envelope stiffens the bundle at the same fibre Vf
+    plain = solve(env.replace({"contact.waviness_envelope": 1.0}), progress=False)
+    assert a.force.values[-1] > 1.2 * plain.force.values[-1]
+
+
+def test_the_envelope_key_is_validated():
+    with pytest.raises(SceneError, match="needs contact.law = 'wavy'"):
+        Scene.paper().replace({"contact.waviness_envelope": 1.05})
+    with pytest.raises(SceneError, match="waviness_envelope"):
+        wavy_scene(**{"contact.waviness_envelope": 2.0})
+    with pytest.raises(SceneError, match="with contact.waviness_envelope"):
+        wavy_scene(**{"contact.waviness_envelope": 1.3, "tow.volume_fraction": 0.7})
