@@ -31,7 +31,7 @@ def test_shipped_design_points_are_scenes(path):
 
 def test_the_dense_die_design_is_what_its_comment_says():
     design = Design.from_toml(DATA / "dense_die_design.toml")
-    assert design.replicates == 20 and len(design.design_points()) == 8
+    assert design.replicates == 40 and len(design.design_points()) == 8
     scene = design.scene(design.design_points()[0])
     assert scene.tow.volume_fraction == 0.55 and scene.loading.lateral == "die"
     assert 230 <= len(filaments(scene)) <= 270        # "about 250 filaments"
