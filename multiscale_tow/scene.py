@@ -220,12 +220,17 @@ class Scene:
             out[name] = {f.name: _plain(getattr(section, f.name)) for f in fields(section)}
         return out
 
-    def to_toml(self) -> str:
-        """The scene as TOML text; ``Scene.from_toml_text(s.to_toml()) == s``."""
+    def to_toml(self, *, identity: bool = False) -> str:
+        """The scene as TOML text; ``Scene.from_toml_text(s.to_toml()) == s``.
+
+        ``identity``: leave out the keys added later (``LATER_KEYS``) where they hold
+        the value that reproduces the results from before them: the text a design's
+        fingerprint hashes, so that a sweep made before a key existed resumes."""
         lines = []
         for name, table in self.to_dict().items():
             lines.append(f"[{name}]")
-            lines += [f"{key} = {_toml_value(value)}" for key, value in table.items()]
+            lines += [f"{key} = {_toml_value(value)}" for key, value in table.items()
+                      if not (identity and LATER_KEYS.get((name, key), _NONE) == value)]
             lines.append("")
         return "\n".join(lines)
 
@@ -341,6 +346,11 @@ class Scene:
                              f"law needs a slender span, at least 10 × waviness_height "
                              f"({10 * h} m)")
 
+
+#: scene keys added after designs were first fingerprinted, with the value that gives
+#: the results from before them (``Scene.to_toml(identity=True)`` leaves them out there)
+LATER_KEYS = {("contact", "waviness_envelope"): 1.0}
+_NONE = object()
 
 #: highest fibre volume fraction (inside the ellipse) the random packer is allowed to aim at
 _RANDOM_VF_LIMIT = 0.75

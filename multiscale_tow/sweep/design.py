@@ -170,7 +170,8 @@ class Design:
         multiscale_tow version, and the content (sha256) of every input file
         (``input_files``). A new version or a changed CSV is a new design."""
         from .. import __version__
-        key = repr((self.kind, self.factors, self.samples, self.seed, self.base.to_toml(),
+        key = repr((self.kind, self.factors, self.samples, self.seed,
+                    self.base.to_toml(identity=True),
                     self.sensitivity) + ((self.replicates,) if self.replicates else ())
                    + (("multiscale_tow", __version__),
                       tuple(sorted(self.input_files().items()))))

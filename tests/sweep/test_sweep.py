@@ -1,9 +1,11 @@
 """Sweeps: same numbers as separate runs, reproducible designs, resumable, distributable."""
+import dataclasses
 import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -334,3 +336,25 @@ def test_a_changed_csv_or_version_under_existing_parts_is_refused_unless_forced(
     monkeypatch.setattr(multiscale_tow, "__version__", "99.0")
     with pytest.raises(SweepError, match=r"multiscale_tow .* -> 99.0"):
         run(Design.from_toml(file_design), out, workers=1, progress=False)
+
+
+def test_a_key_added_later_keeps_the_fingerprint_at_its_old_value():
+    """contact.waviness_envelope came in session 10: at 1 (the results from before it)
+    a design's fingerprint is the hash of the scene text without it, so a sweep made
+    before it resumes; another value is another design."""
+    import hashlib
+    from multiscale_tow import __version__
+    from multiscale_tow.sweep import design as design_module
+    wavy = Design.from_toml(Path(design_module.__file__).parents[1] / "data"
+                            / "wavy_design.toml")
+    text = wavy.base.to_toml()
+    assert "waviness_envelope = 1.0" in text
+    old_text = "\n".join(line for line in text.split("\n")
+                         if not line.startswith("waviness_envelope"))
+    key = repr((wavy.kind, wavy.factors, wavy.samples, wavy.seed, old_text,
+                wavy.sensitivity, wavy.replicates, ("multiscale_tow", __version__),
+                tuple(sorted(wavy.input_files().items()))))
+    assert wavy.fingerprint == hashlib.sha256(key.encode()).hexdigest()[:16]
+    wider = dataclasses.replace(wavy, base=wavy.base.replace(
+        {"contact.waviness_envelope": 1.03}))
+    assert wider.fingerprint != wavy.fingerprint
