@@ -381,7 +381,7 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         if progress is not None:
             progress(k + 1, n)
     point_factor = np.array([
-        _factor_on(strains, ident, None, values=ident and identified_factor(
+        _factor_on(strains, ident, None, values=None if ident is None else identified_factor(
             ident, tow_aspect(apply_factors(base, f)))) for _, f in chosen]).reshape(n, m)
     dF = np.abs(F_me - F_mi)
     peak = np.nanmax(np.abs(F_mi), axis=1)
@@ -428,12 +428,12 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         "meso_wall_time": ("point", wall, {"units": "s", "long_name": "meso solve time"}),
         "meso_cells": ("point", cells, {"units": "1", "long_name": "cells of the meso mesh"}),
         "meso_status": ("point", np.array(status, dtype=str)),
-        "material_factor": ("strain", _factor_on(strains, ident, ident and "factor"), {
+        "material_factor": ("strain", _factor_on(strains, ident, "factor"), {
             "units": "1", "long_name": "factor on the law's pressure in the meso material, "
             "identified through the meso model on the fitting points, at the reference "
             "aspect ratio (1: the law itself)"}),
         "material_factor_aspect_exponent": (
-            "strain", _factor_on(strains, ident, ident and "aspect_exponent", 0.0), {
+            "strain", _factor_on(strains, ident, "aspect_exponent", 0.0), {
                 "units": "1", "long_name": "d log(material factor) / d log(aspect ratio) "
                 "of the identified factor (0: the law itself, or one aspect ratio)"}),
         "point_material_factor": (S, point_factor, {
