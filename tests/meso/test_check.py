@@ -204,3 +204,15 @@ def test_identification_follows_a_confinement_that_depends_on_the_tow_shape(cube
          "aspect_exponent": res.material_factor_aspect_exponent.values[1:]}, own)
     np.testing.assert_allclose(res.point_material_factor.values[0, 1:], expected, rtol=1e-12)
     assert res.attrs["max_relative_force_error"] < 0.15
+
+
+def test_the_identified_factor_is_held_at_the_fitting_points_shapes():
+    """A tow flatter (or rounder) than every fitting point gets the factor of the
+    nearest fitting shape, not an extrapolation; inside, log r is linear in log α."""
+    from multiscale_tow.meso.check import identified_factor
+    ident = {"factor": np.array([1.0, 2.0]), "aspect_exponent": np.array([0.5, -1.0]),
+             "aspect_reference": 4.0, "aspect_range": (2.0, 8.0)}
+    np.testing.assert_allclose(identified_factor(ident, 4.0), [1.0, 2.0], rtol=1e-15)
+    np.testing.assert_allclose(identified_factor(ident, 8.0), [2 ** 0.5, 1.0], rtol=1e-14)
+    np.testing.assert_allclose(identified_factor(ident, 20.0), identified_factor(ident, 8.0))
+    np.testing.assert_allclose(identified_factor(ident, 1.0), [2 ** -0.5, 4.0], rtol=1e-14)
