@@ -57,3 +57,41 @@ def test_the_envelope_is_the_bare_fibre_unless_given():
     assert wide.contact.waviness_envelope == 1.0326
     assert math.isclose(wide.contact_diameter, 1.0326 * mod.D, rel_tol=1e-15)
     assert wide.replace({"contact.waviness_envelope": 1.0}) == mod.scene(0)
+
+
+def test_calibrate_sets_the_envelope_from_the_models_own_va(tmp_path, monkeypatch, capsys):
+    """--calibrate: the second wavy run's envelope is √(Va_model / 0.815), Va_model the
+    Va fitted to the first run's mean curve. The solves are replaced by Gutowski's law
+    with a known Va (the wavy law; the rigid discs a constant), so Va_model is known."""
+    import numpy as np
+    import xarray as xr
+    import multiscale_tow
+    mod = _module()
+    seen = []
+
+    def fake_solve(scene, progress=False):
+        seen.append(scene)
+        vf = np.linspace(0.5, 0.715, 31)
+        if scene.contact.law == "wavy":
+            s2 = scene.contact.waviness_envelope ** 2
+            p = mod.gutowski(vf, 0.869 / s2)
+        else:
+            p = np.full(vf.shape, 1e9)
+        width = np.full(vf.shape, 4e-4)
+        return xr.Dataset({"volume_fraction": ("strain", vf), "force": ("strain", p * width),
+                           "width": ("strain", width),
+                           "converged": ("strain", np.ones(vf.size, int))},
+                          attrs={"status": "completed", "message": "fake",
+                                 "filaments_modelled": 520})
+
+    monkeypatch.setattr(multiscale_tow, "solve", fake_solve)
+    table = mod.main(["--seeds", "1", "--calibrate", "--out", str(tmp_path)])
+    wavy = [s for s in seen if s.contact.law == "wavy"]
+    assert [s.contact.waviness_envelope for s in wavy][0] == 1.0
+    assert math.isclose(table.attrs["effective_Va"], 0.869, rel_tol=2e-3)
+    want = math.sqrt(table.attrs["effective_Va"] / mod.VA_MID)
+    assert math.isclose(wavy[-1].contact.waviness_envelope, want, rel_tol=1e-12)
+    assert math.isclose(table.attrs["waviness_envelope"], want, rel_tol=1e-12)
+    # the fake's calibrated bundle is Gutowski's at Va 0.815: the mapping hits it
+    assert math.isclose(table.attrs["effective_Va_calibrated"], mod.VA_MID, rel_tol=2e-3)
+    assert "calibrated / Gutowski band" in capsys.readouterr().out
