@@ -613,8 +613,9 @@ def build_parser():
                    help="meso shear stiffness C66/C22 (default: the law's stated value)")
     p.add_argument("--identify", action="store_true",
                    help="identify the meso material through the meso model on the law's "
-                        "fitting points first (the law times a factor of strain; free-sided "
-                        "tows, where the core law misses the whole tow's force)")
+                        "fitting points first (the law times a factor of strain and of the "
+                        "tow's aspect ratio; free-sided tows, where the core law misses the "
+                        "whole tow's force)")
     p.add_argument("--plots", default=None, metavar="DIR", help="write check.png into DIR")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_check)

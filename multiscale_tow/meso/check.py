@@ -121,12 +121,15 @@ def _smooth(strains, y, weight):
 
 def tow_aspect(scene: Scene) -> float:
     """The aspect ratio (width / thickness) of a scene's tow: its semi-axes, or the
-    extent of its filaments where it gives them one by one."""
+    extent of its filaments where a file (``tow.filaments``) gives them."""
     t = scene.tow
-    if t.filaments:
-        X = np.asarray(t.filaments, float)
-        return float((np.ptp(X[:, 0]) + t.fiber_diameter) / (np.ptp(X[:, 1]) + t.fiber_diameter))
-    return float(t.semi_axes[0] / t.semi_axes[1])
+    if scene.filaments_path() is None:
+        return float(t.semi_axes[0] / t.semi_axes[1])
+    from ..packing import filaments
+    X, d = filaments(scene), scene.contact_diameter
+    if t.symmetry == "quarter":       # the quarter's centres: x, y >= 0
+        return float((X[:, 0].max() + d / 2) / (X[:, 1].max() + d / 2))
+    return float((np.ptp(X[:, 0]) + d) / (np.ptp(X[:, 1]) + d))
 
 
 def identified_factor(ident: dict, aspect: float) -> np.ndarray:

@@ -216,3 +216,21 @@ def test_the_identified_factor_is_held_at_the_fitting_points_shapes():
     np.testing.assert_allclose(identified_factor(ident, 8.0), [2 ** 0.5, 1.0], rtol=1e-14)
     np.testing.assert_allclose(identified_factor(ident, 20.0), identified_factor(ident, 8.0))
     np.testing.assert_allclose(identified_factor(ident, 1.0), [2 ** -0.5, 4.0], rtol=1e-14)
+
+
+def test_the_aspect_ratio_of_a_tow_given_filament_by_filament(tmp_path):
+    """tow.filaments (a CSV of centres): the aspect ratio is the filaments' extent,
+    each a fibre diameter wide, for a full tow and for a quarter."""
+    from multiscale_tow.meso.check import Scene, tow_aspect
+    d = 10e-6
+    full = [(i * d, j * d) for i in range(6) for j in range(2)]          # 6 d x 2 d
+    (tmp_path / "full.csv").write_text("x,y\n" + "\n".join(f"{x},{y}" for x, y in full))
+    quarter = [(i * d, j * d) for i in range(4) for j in range(2)]       # half: 3.5 d x 1.5 d
+    (tmp_path / "quarter.csv").write_text("\n".join(f"{x},{y}" for x, y in quarter))
+    base = Scene.paper()
+    scene = base.replace({"tow.filaments": str(tmp_path / "full.csv"),
+                          "tow.symmetry": "full"})
+    assert tow_aspect(scene) == pytest.approx(6 / 2, rel=1e-12)
+    scene = base.replace({"tow.filaments": str(tmp_path / "quarter.csv")})
+    assert tow_aspect(scene) == pytest.approx(3.5 / 1.5, rel=1e-12)
+    assert tow_aspect(base) == pytest.approx(base.tow.semi_axes[0] / base.tow.semi_axes[1])
