@@ -226,8 +226,7 @@ def filaments(scene: Scene) -> np.ndarray:
     a, b = scene.tow.semi_axes
     # the sections' envelopes (contact.waviness_envelope) are what touch and are packed;
     # the fibres' own Vf is the target, so the envelopes' is that times their area ratio
-    d = scene.contact_diameter
-    vf = scene.tow.volume_fraction * (d / scene.tow.fiber_diameter) ** 2
+    d, vf = scene.contact_diameter, scene.packed_volume_fraction
     quarter = scene.tow.symmetry == "quarter"
     path = scene.filaments_path()
     if path is not None:

@@ -267,6 +267,12 @@ class Scene:
         c = self.contact
         return self.tow.fiber_diameter * (c.waviness_envelope if c.law == "wavy" else 1.0)
 
+    @property
+    def packed_volume_fraction(self) -> float:
+        """What the random packer aims at: ``tow.volume_fraction`` (the fibres') in the
+        area of the sections it places (``contact_diameter``)."""
+        return self.tow.volume_fraction * (self.contact_diameter / self.tow.fiber_diameter) ** 2
+
     def filaments_path(self) -> Path | None:
         if not self.tow.filaments:
             return None
@@ -310,7 +316,7 @@ class Scene:
             limit = _RANDOM_VF_LIMIT
             # the packer places the sections' envelopes (contact.waviness_envelope)
             scale = (self.contact_diameter / self.tow.fiber_diameter) ** 2
-            if self.tow.volume_fraction * scale > limit:
+            if self.packed_volume_fraction > limit:
                 raise SceneError(f"tow.volume_fraction = {self.tow.volume_fraction} is above "
                                  f"what the random packing reaches (at most {limit}"
                                  + (f" / {scale:.4g} = {limit / scale:.4g} with "
