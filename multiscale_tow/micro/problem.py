@@ -332,11 +332,12 @@ class PlateProblem:
         return e, sets, T
 
     def _sym_gradient(self, sets):
-        """The gradient exactly as ``Model.gradient`` sums it (same terms, same order)."""
+        """The gradient of ``Model.gradient`` (the same terms; summed in another
+        order, so equal to round-off), as one sparse product."""
         pattern = self._sym_pattern
-        grads = [np.tile(f, (1, 2)) * pattern.sv[k] for k, (_, f, _) in enumerate(sets)]
-        vals = np.concatenate([gr.ravel() for gr in grads]) if grads else np.zeros(0)
-        return np.bincount(pattern.grad_dofs, weights=vals, minlength=2 * self.model.n)
+        if not sets:
+            return np.zeros(2 * self.model.n)
+        return pattern.gather @ np.concatenate([f.ravel() for _, f, _ in sets])
 
     def gradient(self, u, plate=True):
         x = u.reshape(-1, 2)
@@ -567,15 +568,33 @@ class _UpperPattern:
                             start[qk] + 2 * r_e + (pk % 2))
             if not slots:
                 self.first_elem = e_idx                    # element of each entry, set 0
-            srcs.append(offset + 3 * e_idx + comp[a_loc % 2, b_loc % 2])
+            # (the set's components come component-major: kxx of all its elements,
+            # then kxy, then kyy)
+            srcs.append(offset + m * comp[a_loc % 2, b_loc % 2] + e_idx)
             signs.append((sv[e_idx, a_loc] * sv[e_idx, b_loc]))
             slots.append(slot)
             offset += 3 * m
         self.src = np.concatenate(srcs)
         self.sign = np.concatenate(signs)
         self.slot = np.concatenate(slots)
+        # the tangent's values are a fixed linear map of the components: as a CSR
+        # matrix (slots × components, duplicates summed), one sparse product per
+        # tangent instead of a gather and a weighted bincount (measured at 12K
+        # filaments: 2.5 ms a tangent before)
+        self.scatter = sp.csr_matrix((self.sign, (self.slot, self.src)),
+                                     shape=(nnz, offset))
         self.grad_dofs = np.concatenate(grad_dofs)
         self.sv = svs
+        # the gradient as a fixed linear map of the element forces f (E, 2), taken
+        # element-major (fx, fy of element 0, then of element 1, ...): entry (dof of
+        # end a, 2 e + a % 2) is the end's sign
+        cols, off = [], 0
+        for sv in svs:
+            cols.append((off + 2 * np.arange(len(sv))[:, None] + [0, 1, 0, 1]).ravel())
+            off += 2 * len(sv)
+        self.gather = sp.csr_matrix(
+            (np.concatenate([sv.ravel() for sv in svs]), (self.grad_dofs, np.concatenate(cols))),
+            shape=(nd, off))
         self.nnz = nnz
         self.sizes = [len(el.i) for el in sets]
         self._free = None
@@ -599,9 +618,7 @@ class _UpperPattern:
     def tangent(self, k3s, free, scale):
         """The constrained tangent's upper triangle from each set's (kxx, kxy, kyy)."""
         if k3s:
-            k3 = np.concatenate([np.stack(k, axis=1).ravel() for k in k3s])
-            data = np.bincount(self.slot, weights=self.sign * k3[self.src],
-                               minlength=self.nnz)
+            data = self.scatter @ np.concatenate([c for k in k3s for c in k])
         else:
             data = np.zeros(self.nnz)
         if self._free is None or not np.array_equal(self._free, free):

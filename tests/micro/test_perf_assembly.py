@@ -57,7 +57,8 @@ def test_upper_tangent_is_the_plain_tangent(name):
     perm0 = prob.ordering.copy()
     e1, g1, T = prob.evaluate(u, upper=True)
     perm1 = prob.ordering.copy()
-    np.testing.assert_array_equal(g1, g0)    # the same sums in the same order
+    # the same terms, summed in another order
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-13 * np.abs(g0).max())
     assert e1 == pytest.approx(e0, rel=1e-12, abs=1e-30)
     A0, A1 = _in_dof_order(K0, perm0), _in_dof_order(T.full(), perm1)
     scale = np.abs(A0).max()
