@@ -251,19 +251,25 @@ class Model:
         # the last state's terms are kept: Newton's last evaluation and the outputs of
         # the increment ask for the same state (same lists, equal positions); a result
         # with the tangent or the energy serves a call that asks for less
+        # The same state's projected tangent (energy descent, where the exact one is
+        # indefinite) is made from the kept eigen-parts, without a new evaluation.
         hit = getattr(self, "_sym_cache", None)
-        if (hit is not None and hit[0] is pairs and hit[1] is rods and hit[2] == projected
+        if (hit is not None and hit[0] is pairs and hit[1] is rods
                 and (hit[3] or not tangent) and np.array_equal(hit[5], x)):
-            total, sets = hit[6]
+            total, sets, parts = hit[6]
             if energy and not hit[4]:       # the same state's energy, summed as below
                 total = self._sym_energy(x, pairs, rods)
-                self._sym_cache = hit[:4] + (True, hit[5], (total, sets))
+                self._sym_cache = hit[:4] + (True, hit[5], (total, sets, parts))
             if not tangent and hit[3]:
                 sets = [(e, f, None) for e, f, _ in sets]
+            elif tangent and hit[2] != projected:
+                sets = [(e, f, _pair_k3(*parts[k], projected) if k < len(parts) else k3)
+                        for k, (e, f, k3) in enumerate(sets)]
             return (total if energy else None), sets
-        total, sets = self._sym_terms(x, pairs, rods, tangent, energy, bonded_first,
-                                      projected)
-        self._sym_cache = (pairs, rods, projected, tangent, energy, x.copy(), (total, sets))
+        total, sets, parts = self._sym_terms(x, pairs, rods, tangent, energy, bonded_first,
+                                             projected)
+        self._sym_cache = (pairs, rods, projected, tangent, energy, x.copy(),
+                           (total, sets, parts))
         return total, sets
 
     def _sym_energy(self, x, pairs, rods):
@@ -280,6 +286,7 @@ class Model:
     def _sym_terms(self, x, pairs, rods, tangent, energy, bonded_first, projected):
         total = 0.0 if energy else None
         sets = []
+        parts = []          # (a, b, t) of the pair and rod sets: the projection's input
         r_bonded = None
         for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
             if not elems.size:
@@ -295,12 +302,9 @@ class Model:
             k3 = None
             if tangent:
                 # d²E/dr² = w [φ'' t⊗t + φ'/s (I − t⊗t)]
-                a, b = w * ddphi, w * dphi / safe
-                if projected:
-                    a, b = np.maximum(a, 0.0), np.maximum(b, 0.0)
-                c = a - b
-                cx = c * tx
-                k3 = (cx * tx + b, cx * ty, c * ty * ty + b)
+                part = (w * ddphi, w * dphi / safe, tx, ty)
+                k3 = _pair_k3(*part, projected)
+                parts.append(part)
             wd = w * dphi
             sets.append((elems, np.stack([wd * tx, wd * ty], axis=1), k3))
         if self.k_t > 0 and self.sizing_bond and self.bonded.size:
@@ -314,7 +318,7 @@ class Model:
                 wx = wk * n[:, 0]
                 k3 = (wx * n[:, 0], wx * n[:, 1], wk * n[:, 1] * n[:, 1])
             sets.append((bp, (bp.w * self.k_t * slip)[:, None] * n, k3))
-        return total, sets
+        return total, sets, parts
 
     def _layout(self, elems):
         """Element dofs and end signs of an interaction list (cached per list)."""
@@ -421,6 +425,16 @@ def _dyad(f, r):
 def _sum(v):
     """Sum of a 1D array without BLAS (pairwise summation; see ``_dyad``)."""
     return float(np.add.reduce(v))
+
+
+def _pair_k3(a, b, tx, ty, projected):
+    """(kxx, kxy, kyy) of w [a t⊗t + b (I − t⊗t)], with a and b clipped at 0 when
+    ``projected``."""
+    if projected:
+        a, b = np.maximum(a, 0.0), np.maximum(b, 0.0)
+    c = a - b
+    cx = c * tx
+    return (cx * tx + b, cx * ty, c * ty * ty + b)
 
 
 def _kmat(k3):

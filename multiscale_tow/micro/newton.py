@@ -31,7 +31,9 @@ on a merit function. Two methods:
   makes the whole tangent definite must exceed its most negative eigenvalue and damps
   every soft mode with it; the projection keeps the stiff ones. Measured: the 12K
   random tow's descent took 376 iterations instead of 696, the default design's
-  packings 20–25 % fewer.
+  packings 20–25 % fewer. Once the exact tangent was indefinite in an increment,
+  the projected one is used directly until the residual has fallen tenfold
+  (``REPROJECT_RESIDUAL``), so an iteration costs one factorisation, not two.
 
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
@@ -281,6 +283,12 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     project = (getattr(problem, "projected_tangent", None)
                if getattr(problem, "symmetric", False) else None)
     energy, g, K = evaluate(u, energy=need_energy)
+    # minimise, projected: the residual at which the exact tangent was last found
+    # indefinite (0: not yet in this increment)
+    indefinite_at = 0.0
+    # (not with friction: on the literal lattice held by friction alone the shortcut
+    # led the frozen descent to another equilibrium, at half the plate force)
+    shortcut = getattr(problem, "frictionless", False)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
     for it in range(1, opts.max_iterations + 1):
@@ -308,6 +316,12 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
             return StepReport(False, it, res, "snap-through (energy below the stable "
                               "path's)", energy=energy, snapped=True)
         projected = False
+        if shortcut and indefinite_at > 0 and res > REPROJECT_RESIDUAL * indefinite_at:
+            # the exact tangent was indefinite earlier in this increment, and the
+            # residual has not fallen tenfold since: it is not factorised again only to
+            # be replaced (measured on random tows of 5K filaments: 1.93 factorisations
+            # an iteration before, 1.38 after; 7 % more iterations, 7 % less time)
+            K, projected = project(u), True
         for _ in range(30):
             lu, nneg = factor(K, shift * k, symmetric)
             if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
@@ -316,7 +330,7 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
                 # indefinite: the element-wise positive part of the tangent gives a
                 # Newton-like descent step, where a shift large enough to make the
                 # whole tangent definite damps the soft modes to a crawl
-                K, projected = project(u), True
+                K, projected, indefinite_at = project(u), True, res
                 continue
             shift = max(shift * 10, 1e-8)
         else:
@@ -376,6 +390,11 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
                       f"no convergence in {opts.max_iterations} Newton iterations "
                       f"(residual {res:.3g} of the force scale)")
 
+
+#: energy descent with the projection: once the exact tangent was indefinite, the
+#: projected one is taken directly until the residual falls below this fraction of
+#: the residual at which it was found indefinite; then the exact one is tried again
+REPROJECT_RESIDUAL = 0.1
 
 #: a failed projected descent whose residual ended below this (of the force scale) had
 #: stalled near an equilibrium: it is tried again with the shifted tangent

@@ -43,6 +43,10 @@ def test_tow_averaged_stress_times_area_is_minus_force_times_thickness(case):
             "loading.final_strain": 0.03, "loading.increments": 5})
         if case.endswith("die"):      # frictionless side walls push along x only
             scene = scene.replace({"loading.lateral": "die"})
+    # the identity holds at equilibrium: to the residual's tolerance (at the default
+    # 1e-5 of the force scale the die's random tow balanced to 1.7e-6), so the check
+    # is made on a tight one
+    scene = scene.replace({"solver.tolerance": 1e-8})
     ds, integral, moment = _integral_and_moment(scene)
     assert (moment < 0).all()
     np.testing.assert_allclose(integral, moment, rtol=1e-6)
