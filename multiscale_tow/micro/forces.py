@@ -52,55 +52,61 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
     ``k (s − d + band·d)``, offset by ``k·band·d``.
     """
     gap = s - d
-    k_out = np.where(bonded, k_sep, 0.0)
     w = band * d
     # the band: [−w, w] for bonded pairs, [−2w, 0] for the others (a pair that does not
     # touch feels nothing). The tangent goes linearly from k to k_out across it, so it
-    # stays between the two; the force is anchored at the band's upper end.
-    lo = np.where(bonded, -w, -2 * w)
+    # stays between the two; the force is anchored at the band's upper end. Its
+    # constants are the two kinds' scalars, spread over the pairs.
+    kinds = (_band_constants(k, k_sep, w, -w), _band_constants(k, 0.0, w, -2 * w))
+
+    def spread(n):                # constant n of both kinds over the pairs
+        return np.where(bonded, kinds[0][n], kinds[1][n])
+
+    k_out, lo, hi, f_lo = spread(0), spread(1), spread(2), spread(4)
+    above = gap >= hi
+    inside = np.flatnonzero(~(above | (gap <= lo)))
+    below_gap = gap - lo
+    f = np.where(above, k_out * gap, f_lo + k * below_gap)
+    stiff = np.where(above, k_out, k)
+    if inside.size:
+        # the band (a few pairs at most), evaluated on its pairs only
+        slope = spread(3)[inside]
+        gm, lo_b, hi_b = gap[inside], lo[inside], hi[inside]
+        f[inside] = k_out[inside] * hi_b - (
+            _prim(k, slope, lo_b, hi_b) - _prim(k, slope, lo_b, gm))
+        stiff[inside] = k + slope * (gm - lo_b)
+    if not energy:
+        return None, f, stiff
+    e = np.where(above, k_out * gap * gap / 2,
+                 spread(6) + f_lo * below_gap + k * below_gap ** 2 / 2)
+    if inside.size:
+        c, e_hi = spread(5)[inside], spread(7)[inside]
+        e[inside] = k_out[inside] * hi_b * hi_b / 2 - (
+            c * (hi_b - gm) + e_hi - _prim2(k, slope, lo_b, gm))
+    return e, f, stiff
+
+
+def _prim(k, slope, lo, g):
+    """∫ tangent of the linear law's band (its antiderivative in the gap g)."""
+    return k * g + slope * (g - lo) ** 2 / 2
+
+
+def _prim2(k, slope, lo, g):
+    """∫∫ tangent of the band."""
+    return k * g * g / 2 + slope * (g - lo) ** 3 / 6
+
+
+def _band_constants(k, k_out, w, lo):
+    """One kind of pair's band, from its outer stiffness ``k_out`` and lower end ``lo``:
+    (k_out, lo, hi, slope, f_lo, c, e_lo, prim2(hi)), f_lo and e_lo the force and
+    energy at the lower end, c the force's constant."""
     hi = lo + 2 * w
     slope = (k_out - k) / (2 * w)
-    below, above = gap <= lo, gap >= hi
-
-    def prim(g):      # ∫ tangent
-        return k * g + slope * (g - lo) ** 2 / 2
-
-    f_lo = k_out * hi - (prim(hi) - prim(lo))
-    if not energy:
-        # the same values, the band (a few pairs at most) evaluated on its pairs only
-        f = np.where(above, k_out * gap, f_lo + k * (gap - lo))
-        stiff = np.where(above, k_out, k)
-        inside = np.flatnonzero(~(below | above))
-        if inside.size:
-            gm, lo_b, sl_b = gap[inside], lo[inside], slope[inside]
-            hi_b, ko_b = hi[inside], k_out[inside]
-
-            def prim_b(g):
-                return k * g + sl_b * (g - lo_b) ** 2 / 2
-            f[inside] = ko_b * hi_b - (prim_b(hi_b) - prim_b(gm))
-            stiff[inside] = k + sl_b * (gm - lo_b)
-        return None, f, stiff
-    inside = np.flatnonzero(~(below | above))
-    if inside.size:
-        gm = np.clip(gap, lo, hi)
-        f_band = k_out * hi - (prim(hi) - prim(gm))
-        f = np.where(above, k_out * gap, np.where(below, f_lo + k * (gap - lo), f_band))
-        stiff = np.where(above, k_out, np.where(below, k, k + slope * (gm - lo)))
-    else:
-        # no pair in the band (the usual case): the same values, fewer passes
-        f = np.where(above, k_out * gap, f_lo + k * (gap - lo))
-        stiff = np.where(above, k_out, k)
-
-    def prim2(g):     # ∫∫ tangent
-        return k * g * g / 2 + slope * (g - lo) ** 3 / 6
-    c = k_out * hi - prim(hi)
-    e_lo = k_out * hi * hi / 2 - (c * (hi - lo) + prim2(hi) - prim2(lo))
-    e = np.where(above, k_out * gap * gap / 2,
-                 e_lo + f_lo * (gap - lo) + k * (gap - lo) ** 2 / 2)
-    if inside.size:
-        e_band = k_out * hi * hi / 2 - (c * (hi - gm) + prim2(hi) - prim2(gm))
-        e[inside] = e_band[inside]
-    return e, f, stiff
+    f_lo = k_out * hi - (_prim(k, slope, lo, hi) - _prim(k, slope, lo, lo))
+    c = k_out * hi - _prim(k, slope, lo, hi)
+    e_lo = k_out * hi * hi / 2 - (c * (hi - lo) + _prim2(k, slope, lo, hi)
+                                  - _prim2(k, slope, lo, lo))
+    return k_out, lo, hi, slope, f_lo, c, e_lo, _prim2(k, slope, lo, hi)
 
 
 class JohnsonContact:
