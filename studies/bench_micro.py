@@ -141,7 +141,8 @@ def cli(repeat):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES), metavar="CASE",
+                    help="cases by name: " + "; ".join(CASES))
     ap.add_argument("--cli", action="store_true", help="whole processes (see above)")
     args = ap.parse_args(argv)
     if args.cli:

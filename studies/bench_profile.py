@@ -217,7 +217,8 @@ def table(name, r):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--cases", nargs="*", default=["12K random", "24K random"])
+    ap.add_argument("--cases", nargs="*", default=["12K random", "24K random"],
+                    choices=list(CASES), metavar="CASE", help="cases: " + "; ".join(CASES))
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--pythonpath", default=None)
     ap.add_argument("--json", default=None)

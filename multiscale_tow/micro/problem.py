@@ -557,15 +557,15 @@ class _UpperPattern:
             a_loc, b_loc = np.broadcast_to(la, (m, 16))[keep], np.broadcast_to(lb, (m, 16))[keep]
             Pn, Qn = pk // 2, qk // 2
             same = Pn == Qn
-            # the node pair's rank in its column (elements between distinct nodes)
-            lo_n = np.minimum(i, j)[e_idx]
-            hi_n = np.maximum(i, j)[e_idx]
-            r_e = np.zeros(len(pk), dtype=np.int64)
-            diff = ~same
-            if diff.any():
-                r_e[diff] = pair_rank[np.searchsorted(und, lo_n[diff] * n + hi_n[diff])]
+            # the node pair's rank in its column (elements between distinct nodes),
+            # looked up once per element
+            r_elem = np.zeros(m, dtype=np.int64)
+            two = i != j
+            if two.any():
+                r_elem[two] = pair_rank[np.searchsorted(
+                    und, np.minimum(i, j)[two] * n + np.maximum(i, j)[two])]
             slot = np.where(same, start[qk] + 2 * deg[Qn] + (pk % 2),
-                            start[qk] + 2 * r_e + (pk % 2))
+                            start[qk] + 2 * r_elem[e_idx] + (pk % 2))
             if not slots:
                 self.first_elem = e_idx                    # element of each entry, set 0
             # (the set's components come component-major: kxx of all its elements,
