@@ -328,7 +328,7 @@ class PlateProblem:
         pattern = self._sym_pattern
         self.ordering = pattern.perm
         T = pattern.tangent([k3 for _, _, k3 in sets], self.free, self.stiffness_scale)
-        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy())
+        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy(), T.dropped)
         return e, sets, T
 
     def _sym_gradient(self, sets):
@@ -460,6 +460,7 @@ class UpperTangent:
         self.data = data
         self.shape = (pattern.n_dof, pattern.n_dof)
         self.near = None        # a callable: slots to keep in the structure (or None)
+        self.dropped = None     # slots of nonzeros zeroed on prescribed dofs
 
     def upper(self):
         p = self.pattern
@@ -604,14 +605,24 @@ class _UpperPattern:
     #: analysis
     NEAR_GAP = 0.1
 
-    def near_slots(self, model, pairs, x):
-        """Slots of the pairs (set 0) within d (1 + NEAR_GAP) at ``x`` (a bool mask)."""
+    def near_slots(self, model, pairs, x, dropped=None):
+        """The slots to keep in the factoriser's structure beside the nonzeros (a bool
+        mask): the pairs' (set 0) within d (1 + NEAR_GAP) at ``x``, every slot of the
+        other sets (coating rods go slack and taut again, a few hundred slots), and
+        ``dropped``, the nonzeros zeroed on prescribed dofs (a filament that leaves a
+        plate brings them back). Measured on the 12K random tow: 39 symbolic analyses
+        with the near pairs alone, 16 of them for new pair lists."""
         mask = np.zeros(self.nnz, bool)
-        if not self.sizes or not pairs.size:
+        if not self.sizes:
+            return mask
+        n0 = len(self.first_elem)
+        mask[self.slot[n0:]] = True
+        if dropped is not None:
+            mask[dropped] = True
+        if not pairs.size:
             return mask
         r = pairs.sj * x[pairs.j] - x[pairs.i]
         near = np.einsum("ij,ij->i", r, r) < (model.d * (1 + self.NEAR_GAP)) ** 2
-        n0 = len(self.first_elem)
         mask[self.slot[:n0][near[self.first_elem]]] = True
         return mask
 
@@ -626,6 +637,8 @@ class _UpperPattern:
             fp = free[self.perm]
             self._drop = np.flatnonzero(~(fp[self.row] & fp[self.col]))
             self._fixed_diag = self.diag_slot[~fp]
+        T = UpperTangent(self, data)
+        T.dropped = self._drop[data[self._drop] != 0]
         data[self._drop] = 0.0
         data[self._fixed_diag] = scale
-        return UpperTangent(self, data)
+        return T

@@ -107,6 +107,36 @@ def test_kept_symbolic_analysis_gives_the_fresh_factorisation():
     assert kept.analyses >= 1
 
 
+
+def test_kept_structure_survives_a_filament_leaving_the_plate():
+    """The kept structure holds the slots zeroed on prescribed dofs and every coating
+    rod's: a filament that leaves a plate, or a rod that goes slack and taut again,
+    needs no new symbolic analysis, and the kept factorisation solves as a fresh one."""
+    pytest.importorskip("qdldl")
+    model, prob, u = _state(SCENES["full random"])
+    assert prob.on_top.sum() >= 2
+    kept = Factoriser("qdldl")
+    shift = 1e-6 * prob.stiffness_scale
+    _, g, T = prob.evaluate(u, upper=True)
+    kept(T, shift)
+    assert kept.analyses == 1
+    # one filament leaves the top plate: its y dof and its couplings come back
+    prob.on_top[np.flatnonzero(prob.on_top)[0]] = False
+    _, g, T = prob.evaluate(u, upper=True)
+    nz = T.data != 0
+    assert (nz & ~kept._struct[1]).sum() == 0
+    a, na = kept(T, shift)
+    b, nb = Factoriser("qdldl")(T, shift)
+    assert kept.analyses == 1 and na == nb
+    np.testing.assert_allclose(a.solve(g), b.solve(g), rtol=1e-7,
+                               atol=1e-9 * np.abs(b.solve(g)).max())
+    # a coating rod slack (zero stiffness) when the structure was made, taut now
+    rods = prob.rods
+    assert rods.size
+    n_pair_entries = len(T.pattern.first_elem)
+    rod_slots = T.pattern.slot[n_pair_entries:]
+    assert kept._struct[1][rod_slots].all()
+
 def test_fast_contact_law_is_the_full_one():
     rng = np.random.default_rng(0)
     d, k, k_sep = 10e-6, 1e11, 1e10
@@ -199,3 +229,36 @@ def test_kept_terms_of_the_last_state_are_the_fresh_ones(name):
     model.sym_terms(x, pairs, rods)
     _same_terms(model.sym_terms(x, pairs, rods, projected=True),
                 _fresh_sym_terms(model, x, pairs, rods, projected=True))
+
+
+def test_projected_shortcut_saves_factorisations_and_ends_at_the_same_state(monkeypatch):
+    """Energy descent with the projection: once the exact tangent was indefinite, the
+    projected one is factorised directly (``REPROJECT_RESIDUAL``). Against the plain
+    descent, which factorises the exact tangent first at every iteration, it needs
+    fewer factorisations and reaches the same equilibria (a tight tolerance, so that
+    both are at the minimum and not merely near it)."""
+    from multiscale_tow.micro import newton as nw
+    scene = Scene.paper().replace({
+        "tow.symmetry": "full", "tow.packing": "random", "tow.semi_axes": [0.3e-3, 0.08e-3],
+        "solver.method": "minimise", "solver.tolerance": 1e-8,
+        "loading.final_strain": 0.04, "loading.increments": 8})
+    calls = [0]
+    plain_call = Factoriser.__call__
+
+    def counted(self, *a, **k):
+        calls[0] += 1
+        return plain_call(self, *a, **k)
+
+    monkeypatch.setattr(Factoriser, "__call__", counted)
+    runs = {}
+    for name, ratio in (("shortcut", nw.REPROJECT_RESIDUAL), ("plain", np.inf)):
+        monkeypatch.setattr(nw, "REPROJECT_RESIDUAL", ratio)
+        calls[0] = 0
+        ds = solve(scene, progress=False)
+        assert ds.attrs["status"] == "completed" and bool(ds.converged.all())
+        runs[name] = (ds, calls[0])
+    (short, n_short), (plain, n_plain) = runs["shortcut"], runs["plain"]
+    # (fewer only where the exact tangent was indefinite: the shortcut was taken)
+    assert n_short < n_plain
+    scale = float(np.abs(plain.force).max())
+    np.testing.assert_allclose(short.force, plain.force, rtol=0, atol=1e-6 * scale)
