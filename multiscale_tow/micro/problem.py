@@ -540,7 +540,6 @@ class _UpperPattern:
         # every element's 16 entries (a, b): value s_a s_b k[a % 2, b % 2]; keep those
         # in the upper triangle (p <= q) in element-major order, with their slot
         comp = np.array([[0, 1], [1, 2]])                 # kxx, kxy, kyy
-        la, lb = np.divmod(np.arange(16), 4)
         srcs, signs, slots, grad_dofs, svs = [], [], [], [], []
         offset = 0
         for el in sets:
@@ -550,25 +549,30 @@ class _UpperPattern:
             sv = np.concatenate([-np.ones((m, 2)), el.sj], axis=1)
             grad_dofs.append(dofs.ravel())
             svs.append(sv)
-            p = where[dofs[:, la]]                         # (m, 16)
-            q = where[dofs[:, lb]]
-            keep = p <= q
-            e_idx = np.broadcast_to(np.arange(m)[:, None], (m, 16))[keep]
-            pk, qk = p[keep], q[keep]
-            a_loc, b_loc = np.broadcast_to(la, (m, 16))[keep], np.broadcast_to(lb, (m, 16))[keep]
-            Pn, Qn = pk // 2, qk // 2
-            same = Pn == Qn
-            # the node pair's rank in its column (elements between distinct nodes),
-            # looked up once per element
-            r_elem = np.zeros(m, dtype=np.int64)
-            two = i != j
-            if two.any():
-                r_elem[two] = pair_rank[np.searchsorted(
-                    und, np.minimum(i, j)[two] * n + np.maximum(i, j)[two])]
-            slot = np.where(same, start[qk] + 2 * deg[Qn] + (pk % 2),
-                            start[qk] + 2 * r_elem[e_idx] + (pk % 2))
+            if slots and m <= len(sets[0].i) and all(
+                    np.array_equal(getattr(el, f), getattr(sets[0], f)[:m])
+                    for f in ("i", "j", "sj")):
+                # the first elements of set 0 again (the bonded pairs' stick springs):
+                # their entries
+                first = self.first_elem < m
+                e_idx, a_loc, b_loc, slot = (self.first_elem[first], first_ab[0][first],
+                                             first_ab[1][first], slots[0][first])
+            else:
+                two = np.flatnonzero(i != j)
+                one = np.flatnonzero(i == j)
+                e_idx, a_loc, b_loc, slot = self._two_node_entries(
+                    i[two], j[two], wn, start, deg, und, pair_rank, n)
+                e_idx = two[e_idx]
+                if one.size:
+                    # a filament with its own image (across a symmetry plane): all 16
+                    # entries in its node's block, the upper ones kept and summed
+                    e1, a1, b1, s1 = self._one_node_entries(dofs[one], where, start, deg)
+                    e_idx = np.concatenate([e_idx, one[e1]])
+                    a_loc, b_loc = np.concatenate([a_loc, a1]), np.concatenate([b_loc, b1])
+                    slot = np.concatenate([slot, s1])
             if not slots:
                 self.first_elem = e_idx                    # element of each entry, set 0
+                first_ab = (a_loc, b_loc)
             # (the set's components come component-major: kxx of all its elements,
             # then kxy, then kyy)
             srcs.append(offset + m * comp[a_loc % 2, b_loc % 2] + e_idx)
@@ -599,6 +603,56 @@ class _UpperPattern:
         self.nnz = nnz
         self.sizes = [len(el.i) for el in sets]
         self._free = None
+
+    #: the upper entries of an element between two nodes: its end dofs (a, b) in
+    #: 0..3 (0, 1: the first node's x, y; 2, 3: the second's), the two diagonal blocks,
+    #: then the coupling block with its rows on the node placed first
+    _DIAG = np.array([[0, 0], [0, 1], [1, 1], [2, 2], [2, 3], [3, 3]])
+    _OFF = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])         # (row α, column β)
+
+    @classmethod
+    def _two_node_entries(cls, i, j, wn, start, deg, und, pair_rank, n):
+        """(element, a, b, slot) of the 10 upper entries of each element between two
+        distinct nodes, element-major, computed from the structure (no search over
+        the 16 entries)."""
+        m = len(i)
+        e = np.repeat(np.arange(m), 10)
+        if not m:
+            z = np.zeros(0, np.int64)
+            return z, z, z, z
+        wi, wj = wn[i], wn[j]
+        rank = pair_rank[np.searchsorted(und, np.minimum(i, j) * n + np.maximum(i, j))]
+        # the diagonal blocks: column 2P + β, row 2P + α (α <= β) at
+        # start[2P + β] + 2 deg[P] + α
+        da, db = cls._DIAG[:, 0], cls._DIAG[:, 1]
+        node = np.where(da[None, :] < 2, wi[:, None], wj[:, None])       # (m, 6)
+        beta, alpha = db % 2, da % 2
+        diag_slot = start[2 * node + beta] + 2 * deg[node] + alpha
+        # the coupling block: rows on the node placed first (position R < C), columns
+        # on the other: start[2C + β] + 2 rank + α
+        first_i = (wi < wj)[:, None]
+        col_node = np.maximum(wi, wj)[:, None]
+        oa, ob = cls._OFF[:, 0], cls._OFF[:, 1]
+        off_slot = start[2 * col_node + ob] + 2 * rank[:, None] + oa
+        a_off = np.where(first_i, oa, 2 + oa)
+        b_off = np.where(first_i, 2 + ob, ob)
+        a = np.concatenate([np.broadcast_to(da, (m, 6)), a_off], axis=1).ravel()
+        b = np.concatenate([np.broadcast_to(db, (m, 6)), b_off], axis=1).ravel()
+        slot = np.concatenate([diag_slot, off_slot], axis=1).ravel()
+        return e, a, b, slot
+
+    @staticmethod
+    def _one_node_entries(dofs, where, start, deg):
+        """(element, a, b, slot) of the upper entries of elements whose two ends are one
+        node (the 16 entries all in its block; those with p <= q kept)."""
+        la, lb = np.divmod(np.arange(16), 4)
+        m = len(dofs)
+        p, q = where[dofs[:, la]], where[dofs[:, lb]]
+        keep = p <= q
+        e = np.broadcast_to(np.arange(m)[:, None], (m, 16))[keep]
+        pk, qk = p[keep], q[keep]
+        a, b = np.broadcast_to(la, (m, 16))[keep], np.broadcast_to(lb, (m, 16))[keep]
+        return e, a, b, start[qk] + 2 * deg[qk // 2] + (pk % 2)
 
     #: pairs closer than d (1 + NEAR_GAP) count as near contact: their slots are kept in
     #: the factoriser's structure, so that a contact closing there needs no new symbolic
