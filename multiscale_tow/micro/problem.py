@@ -226,6 +226,11 @@ class PlateProblem:
     # -- energy -------------------------------------------------------------------
     def energy(self, u):
         x = u.reshape(-1, 2)
+        if self.frictionless:
+            # the sums of the symmetric path, as Newton's evaluations have them (the
+            # line search compares the two)
+            return self.model.sym_terms(x, self.pairs(x), self.rods, tangent=False,
+                                        energy=True, bonded_first=True)[0]
         e = self.model.energy(x, self.pairs(x), self.rods, friction=self.friction)
         if self.plate_friction is not None:
             out = self._plate(x, self.gradient(u, plate=False))
