@@ -333,7 +333,11 @@ class PlateProblem:
         pattern = self._sym_pattern
         self.ordering = pattern.perm
         T = pattern.tangent([k3 for _, _, k3 in sets], self.free, self.stiffness_scale)
-        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy(), T.dropped)
+        # (the closure holds the dropped slots, not T: a cycle through T would keep
+        # every tangent's values alive until the garbage collector ran, measured
+        # 1.4 GB peak instead of 0.5 GB on the 24K random tow)
+        dropped = T.dropped
+        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy(), dropped)
         return e, sets, T
 
     def _sym_gradient(self, sets):

@@ -262,3 +262,20 @@ def test_projected_shortcut_saves_factorisations_and_ends_at_the_same_state(monk
     assert n_short < n_plain
     scale = float(np.abs(plain.force).max())
     np.testing.assert_allclose(short.force, plain.force, rtol=0, atol=1e-6 * scale)
+
+
+def test_a_tangent_is_freed_when_dropped():
+    """No reference cycle through the upper tangent (its ``near`` closure): a cycle
+    keeps every tangent's values until the garbage collector runs (measured on the
+    24K random tow: a peak of 1.4 GB instead of 0.5 GB)."""
+    import gc
+    import weakref
+    model, prob, u = _state(SCENES["full random"])
+    _, _, T = prob.evaluate(u, upper=True)
+    ref = weakref.ref(T)
+    gc.disable()
+    try:
+        del T
+        assert ref() is None
+    finally:
+        gc.enable()
