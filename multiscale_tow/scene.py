@@ -90,7 +90,7 @@ class Solver:
     linear_solver: str = "auto"              #: auto (qdldl if installed) | qdldl | superlu
     line_search: bool = True                 #: energy back-tracking
     stability: bool = True                   #: inertia of the tangent at each increment
-    descent: str = "projected"               #: minimise on an indefinite tangent: projected | shifted
+    descent: str = "projected"               #: minimise on an indefinite tangent: projected | projected_kept | shifted
     snap_refinement: int = 0                 #: halvings of a step that snaps through (0: off)
     snap_tolerance: float = 0.02             #: dissipated / plate work that marks a snap-through
 
@@ -112,7 +112,7 @@ _CHOICES = {
     ("loading", "lateral"): ("free", "die"),
     ("solver", "predictor"): ("secant", "constant", "tangent"),
     ("solver", "method"): ("newton", "minimise"),
-    ("solver", "descent"): ("shifted", "projected"),
+    ("solver", "descent"): ("shifted", "projected", "projected_kept"),
     ("solver", "linear_solver"): ("auto", "qdldl", "superlu"),
 }
 _OUTPUT_FIELDS = ("force", "coating", "positions")

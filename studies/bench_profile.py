@@ -45,6 +45,13 @@ CASES = {
                    "tow.semi_axes": [2.0e-3, 0.25e-3]},
     "24K random": {"tow.symmetry": "full", "tow.packing": "random",
                    "tow.semi_axes": [2.83e-3, 0.354e-3]},
+    # solver.descent = "projected_kept": one factorisation an iteration in the descent
+    "12K random, kept projection": {"tow.symmetry": "full", "tow.packing": "random",
+                                    "tow.semi_axes": [2.0e-3, 0.25e-3],
+                                    "solver.descent": "projected_kept"},
+    "24K random, kept projection": {"tow.symmetry": "full", "tow.packing": "random",
+                                    "tow.semi_axes": [2.83e-3, 0.354e-3],
+                                    "solver.descent": "projected_kept"},
     "12K square": {"tow.symmetry": "full", "tow.semi_axes": [1.75e-3, 0.219e-3]},
     "24K square": {"tow.symmetry": "full", "tow.semi_axes": [2.47e-3, 0.309e-3]},
 }

@@ -31,9 +31,15 @@ on a merit function. Two methods:
   makes the whole tangent definite must exceed its most negative eigenvalue and damps
   every soft mode with it; the projection keeps the stiff ones. Measured: the 12K
   random tow's descent took 376 iterations instead of 696, the default design's
-  packings 20–25 % fewer. Once the exact tangent was indefinite in an increment,
-  the projected one is used directly until the residual has fallen tenfold
-  (``REPROJECT_RESIDUAL``), so an iteration costs one factorisation, not two.
+  packings 20–25 % fewer. With ``keep_projection`` (``solver.descent =
+  "projected_kept"``), once the exact tangent was indefinite in an increment, the
+  projected one is used directly until the residual has fallen tenfold
+  (``REPROJECT_RESIDUAL``), so an iteration costs one factorisation, not two. It is
+  not the default: it changes which equilibrium a packing that snaps through ends
+  in (measured on the default design's die packings: 1 of 6 replicates of a point
+  ended 25 % of its peak force away, and the replicate means of the 16 points moved
+  by up to 7 % of their peaks), where the forces of the 5K–24K random tows of the
+  benchmarks agreed to 6 digits.
 
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
@@ -96,6 +102,7 @@ class NewtonOptions:
     nonmonotone: int = 5           # full steps are accepted against the worst of this many merits
     energy_floor: float = -np.inf  # minimise: stop ("snapped") once the energy falls below
     projected: bool = False        # minimise: step with the projected tangent where indefinite
+    keep_projection: bool = False  # projected: keep it within an increment (REPROJECT_RESIDUAL)
 
 
 @dataclass
@@ -288,7 +295,7 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     indefinite_at = 0.0
     # (not with friction: on the literal lattice held by friction alone the shortcut
     # led the frozen descent to another equilibrium, at half the plate force)
-    shortcut = getattr(problem, "frictionless", False)
+    shortcut = opts.keep_projection and getattr(problem, "frictionless", False)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
     for it in range(1, opts.max_iterations + 1):
@@ -320,7 +327,7 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
             # the exact tangent was indefinite earlier in this increment, and the
             # residual has not fallen tenfold since: it is not factorised again only to
             # be replaced (measured on random tows of 5K filaments: 1.93 factorisations
-            # an iteration before, 1.38 after; 7 % more iterations, 7 % less time)
+            # an iteration without, 1.38 with; 7 % more iterations, 7 % less time)
             K, projected = project(u), True
         for _ in range(30):
             lu, nneg = factor(K, shift * k, symmetric)

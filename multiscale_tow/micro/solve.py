@@ -52,7 +52,8 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                          stability=scene.solver.stability,
                          method=scene.solver.method,
                          linear_solver=scene.solver.linear_solver,
-                         projected=scene.solver.descent == "projected")
+                         projected=scene.solver.descent.startswith("projected"),
+                         keep_projection=scene.solver.descent == "projected_kept")
     linear_solver = opts.linear_solver
     n_inc = scene.loading.increments
     strains = np.linspace(0.0, scene.loading.final_strain, n_inc + 1)

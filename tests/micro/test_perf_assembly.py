@@ -231,13 +231,13 @@ def test_kept_terms_of_the_last_state_are_the_fresh_ones(name):
                 _fresh_sym_terms(model, x, pairs, rods, projected=True))
 
 
-def test_projected_shortcut_saves_factorisations_and_ends_at_the_same_state(monkeypatch):
-    """Energy descent with the projection: once the exact tangent was indefinite, the
-    projected one is factorised directly (``REPROJECT_RESIDUAL``). Against the plain
-    descent, which factorises the exact tangent first at every iteration, it needs
-    fewer factorisations and reaches the same equilibria (a tight tolerance, so that
-    both are at the minimum and not merely near it)."""
-    from multiscale_tow.micro import newton as nw
+def test_kept_projection_saves_factorisations_and_ends_at_the_same_state(monkeypatch):
+    """``solver.descent = "projected_kept"``: once the exact tangent was indefinite, the
+    projected one is factorised directly (``REPROJECT_RESIDUAL``). Against the default
+    projected descent, which factorises the exact tangent first at every iteration,
+    it needs fewer factorisations, and on this packing (no snap-through) it reaches
+    the same equilibria (a tight tolerance, so that both are at the minimum and not
+    merely near it)."""
     scene = Scene.paper().replace({
         "tow.symmetry": "full", "tow.packing": "random", "tow.semi_axes": [0.3e-3, 0.08e-3],
         "solver.method": "minimise", "solver.tolerance": 1e-8,
@@ -251,17 +251,16 @@ def test_projected_shortcut_saves_factorisations_and_ends_at_the_same_state(monk
 
     monkeypatch.setattr(Factoriser, "__call__", counted)
     runs = {}
-    for name, ratio in (("shortcut", nw.REPROJECT_RESIDUAL), ("plain", np.inf)):
-        monkeypatch.setattr(nw, "REPROJECT_RESIDUAL", ratio)
+    for descent in ("projected_kept", "projected"):
         calls[0] = 0
-        ds = solve(scene, progress=False)
+        ds = solve(scene.replace({"solver.descent": descent}), progress=False)
         assert ds.attrs["status"] == "completed" and bool(ds.converged.all())
-        runs[name] = (ds, calls[0])
-    (short, n_short), (plain, n_plain) = runs["shortcut"], runs["plain"]
+        runs[descent] = (ds, calls[0])
+    (kept, n_kept), (plain, n_plain) = runs["projected_kept"], runs["projected"]
     # (fewer only where the exact tangent was indefinite: the shortcut was taken)
-    assert n_short < n_plain
+    assert n_kept < n_plain
     scale = float(np.abs(plain.force).max())
-    np.testing.assert_allclose(short.force, plain.force, rtol=0, atol=1e-6 * scale)
+    np.testing.assert_allclose(kept.force, plain.force, rtol=0, atol=1e-6 * scale)
 
 
 def test_a_tangent_is_freed_when_dropped():
