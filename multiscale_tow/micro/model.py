@@ -428,8 +428,8 @@ def _sum(v):
 
 
 def _pair_k3(a, b, tx, ty, projected):
-    """(kxx, kxy, kyy) of w [a t⊗t + b (I − t⊗t)], with a and b clipped at 0 when
-    ``projected``."""
+    """(kxx, kxy, kyy) of a t⊗t + b (I − t⊗t) (a = w φ'' along the pair, b = w φ'/s
+    across it), with a and b clipped at 0 when ``projected``."""
     if projected:
         a, b = np.maximum(a, 0.0), np.maximum(b, 0.0)
     c = a - b
