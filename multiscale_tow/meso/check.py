@@ -170,10 +170,13 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
     (weighted by the micro force; with one aspect ratio, b = 0 and r₀ is that ratio),
     and r is multiplied by the result, smoothed as a weighted quadratic in ε.
     Returns ``{"strain", "factor" (r₀ at α_ref), "aspect_exponent" (b),
-    "aspect_reference", "aspect_range", "passes", "points", "fit_error"}``
-    (``fit_error``: the largest max relative force error at the fitting points with
-    the final factor; NaN where a meso solve failed). :func:`identified_factor` gives
-    r at a tow's α, held inside the fitting points' range.
+    "aspect_reference", "aspect_range", "passes", "points", "fit_error",
+    "meso_failures"}`` (``fit_error``: the largest max relative force error at the
+    fitting points with the final factor; NaN where a meso solve failed;
+    ``meso_failures``: the fitting-point meso solves that did not converge, over all
+    passes; one in a pass before the last is left out of that pass's update, with a
+    ``RuntimeWarning``). :func:`identified_factor` gives r at a tow's α, held inside
+    the fitting points' range.
     """
     base = Scene.from_toml_text(cube.attrs["base_scene"], source="cube base_scene")
     stacked, _, every, held = select_points(law, cube, "all")
@@ -193,6 +196,7 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
              "aspect_range": (float(np.exp(log_aspect.min())), float(np.exp(log_aspect.max()))),
              "passes": passes, "points": len(fitting)}
     errors = np.full(len(fitting), np.nan)
+    failures = 0
     for k in range(passes + 1):
         meso = np.full_like(micro, np.nan)
         for j, (rows, f) in enumerate(fitting):
@@ -201,6 +205,14 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
                              lateral_stiffness_ratio=lateral_stiffness_ratio)
             if bool((ds.converged.values == 1).all()):
                 meso[j] = ds.force.values
+            else:
+                failures += 1
+                if k < passes:
+                    # left out of this pass's update: said, never silent
+                    warnings.warn(f"meso identification, pass {k + 1} of {passes + 1}: the "
+                                  f"meso solve at fitting point {f} did not converge; the "
+                                  "pass's update goes without it", RuntimeWarning,
+                                  stacklevel=2)
             if progress is not None:
                 progress(k * len(fitting) + j + 1, (passes + 1) * len(fitting))
         ok = np.isfinite(meso).all(axis=1)
@@ -237,7 +249,7 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
         if x.size > 1:
             ident["aspect_exponent"] = ident["aspect_exponent"] + _smooth(strains[pos], c1,
                                                                           weight)
-    return dict(ident, fit_error=float(np.max(errors)))
+    return dict(ident, fit_error=float(np.max(errors)), meso_failures=failures)
 
 
 def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thickness=8):
@@ -473,6 +485,7 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         attrs.update(identification_points=ident["points"],
                      identification_passes=ident["passes"],
                      identification_fit_error=ident["fit_error"],
+                     identification_meso_failures=int(ident.get("meso_failures", 0)),
                      identification_aspect_reference=ident["aspect_reference"],
                      identification_aspect_range=np.array(ident["aspect_range"]))
     return xr.Dataset(data, coords=coords, attrs=attrs)
@@ -516,6 +529,7 @@ def identification_text(ds) -> str:
     if not int(a.get("identified", 0)):
         return ""
     fit_err = float(a["identification_fit_error"])
+    failures = int(a.get("identification_meso_failures", 0))
     fac = (ds.point_material_factor.values if "point_material_factor" in ds
            else ds.material_factor.values)
     lo, hi = np.asarray(a.get("identification_aspect_range", (1.0, 1.0)), float)
@@ -525,8 +539,10 @@ def identification_text(ds) -> str:
             f"meso model on the "
             f"{a['identification_points']} fitting points only "
             f"({a['identification_passes']} passes; "
-            + (f"the fitting points then within {100 * fit_err:.2f} %)" if np.isfinite(fit_err)
-               else "a meso solve at a fitting point failed in the last pass)"))
+            + (f"the fitting points then within {100 * fit_err:.2f} %" if np.isfinite(fit_err)
+               else "a meso solve at a fitting point failed in the last pass")
+            + (f"; {failures} fitting-point meso solve(s) did not converge and were left "
+               "out of their pass)" if failures else ")"))
 
 
 def _cell(v, width):

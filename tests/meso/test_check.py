@@ -174,6 +174,36 @@ def test_identification_uses_the_fitting_points_and_scales_exactly(cube, monkeyp
     assert ident["fit_error"] < 0.10
 
 
+
+def test_identification_says_when_a_fitting_point_fails_in_a_pass(cube, monkeypatch):
+    """A fitting point whose meso solve does not converge in a pass before the last is
+    left out of that pass's update, with a warning, and counted; the check's
+    attributes and its words carry the count (never silent)."""
+    from multiscale_tow.meso import check as check_module
+    small = cube.isel(aspect_ratio=[0, 1], coating_modulus=[0])
+    law = fit(small, target="core", model="toll")
+    real, calls = check_module._meso_at, [0]
+
+    def meso_at(*a, **k):
+        ds, extra = real(*a, **k)
+        calls[0] += 1
+        if calls[0] == 1:                       # the first fitting point, first pass
+            ds = ds.copy()
+            ds["converged"] = ds.converged * 0
+        return ds, extra
+
+    monkeypatch.setattr(check_module, "_meso_at", meso_at)
+    with pytest.warns(RuntimeWarning, match="pass 1 of 2.*did not converge"):
+        ident = check_module.identify(law, small, passes=1)
+    assert ident["meso_failures"] == 1
+    assert np.isfinite(ident["fit_error"])      # the last pass had every point
+    calls[0] = 0
+    with pytest.warns(RuntimeWarning, match="did not converge"):
+        res = check(law, small, 1, identify_material=True)
+    assert res.attrs["identification_meso_failures"] == 1
+    assert "1 fitting-point meso solve(s) did not converge" in \
+        check_module.identification_text(res)
+
 def test_identification_follows_a_confinement_that_depends_on_the_tow_shape(cube):
     """Free tows of another shape are confined otherwise, and the core law does not
     know the shape: micro forces multiplied by (α/α_ref)^0.5 (α the aspect ratio) are
