@@ -190,8 +190,10 @@ def _min_distance(x):
     return float(dist[:, 1].min())
 
 
-def from_csv(path, d, quarter=True):
-    """Centres from a CSV file with columns x, y in metres (a header line is allowed)."""
+def from_csv(path, d, quarter=True, envelope=1.0):
+    """Centres from a CSV file with columns x, y in metres (a header line is allowed);
+    ``d`` is the diameter the sections touch at (``envelope`` times the fibre's, for
+    the message)."""
     try:
         data = np.genfromtxt(path, delimiter=",", dtype=float)
     except (OSError, ValueError) as exc:
@@ -205,20 +207,29 @@ def from_csv(path, d, quarter=True):
         raise SceneError(f"tow.filaments = {str(path)!r}: with symmetry = 'quarter' every "
                          "centre must have x >= 0 and y >= 0")
     x[np.abs(x) < PLANE_TOL * d] = 0.0
-    check_no_overlap(x if not quarter else mirror(x, d)[0], d, where=f"tow.filaments = {str(path)!r}")
+    what = ("diameter" if envelope == 1.0 else
+            f"the sections' envelope diameter ({envelope:g} × the fibre's, "
+            "contact.waviness_envelope)")
+    check_no_overlap(x if not quarter else mirror(x, d)[0], d,
+                     where=f"tow.filaments = {str(path)!r}", what=what)
     return x
 
 
-def check_no_overlap(x, d, where="filaments"):
+def point_text(p):
+    """A centre in words: ``(x, y) m`` to 4 digits."""
+    return f"({float(p[0]):.4g}, {float(p[1]):.4g}) m"
+
+
+def check_no_overlap(x, d, where="filaments", what="diameter"):
     if len(x) < 2:
         return
     pairs = cKDTree(x).query_pairs(d * (1 - 1e-6), output_type="ndarray")
     if len(pairs):
         i, j = pairs[0]
         s = np.linalg.norm(x[i] - x[j])
-        raise SceneError(f"{where}: filaments {i} at {tuple(x[i])} and {j} at {tuple(x[j])} "
-                         f"overlap (centre distance {s:.4g} m < diameter {d} m); "
-                         f"{len(pairs)} overlapping pair(s) in all")
+        raise SceneError(f"{where}: filaments {i} at {point_text(x[i])} and {j} at "
+                         f"{point_text(x[j])} overlap (centre distance {s:.4g} m < {what} "
+                         f"{d:.4g} m); {len(pairs)} overlapping pair(s) in all")
 
 
 def filaments(scene: Scene) -> np.ndarray:
@@ -230,7 +241,7 @@ def filaments(scene: Scene) -> np.ndarray:
     quarter = scene.tow.symmetry == "quarter"
     path = scene.filaments_path()
     if path is not None:
-        return from_csv(path, d, quarter)
+        return from_csv(path, d, quarter, envelope=scene.contact.waviness_envelope)
     shape = scene.tow.shape
     if scene.tow.packing == "square":
         return square(a, b, d, quarter, shape)
@@ -305,7 +316,13 @@ def boundary_loop(x, d, alpha=None):
         axis = int(np.argmax(np.ptp(x, axis=0))) if n > 1 else 0
         order = np.argsort(x[:, axis], kind="stable")
         return np.concatenate([order, order[-2:0:-1]])
-    tri = Delaunay(x, qhull_options="Qbb Qc Qz Q12 QJ" if n < 6 else "Qbb Qc Qz Q12")
+    if n == 3:
+        # three filaments off one line: the triangle, counter-clockwise (qhull needs 4)
+        c = _signed_area(x)
+        return np.array([0, 1, 2] if c > 0 else [0, 2, 1])
+    # (a few points: joggled, and without Qz, whose point at infinity then shows in
+    # the simplices)
+    tri = Delaunay(x, qhull_options="Qbb Qc Q12 QJ" if n < 6 else "Qbb Qc Qz Q12")
     simp = tri.simplices
     p = x[simp]
     la = np.linalg.norm(p[:, 1] - p[:, 2], axis=1)

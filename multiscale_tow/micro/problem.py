@@ -37,10 +37,12 @@ class PlateProblem:
                           else x[:, 1] - d / 2 <= self.bottom0 + 1e-9 * d)
         squeezed = self.on_top & (self.on_bottom | model.on_y)
         if squeezed.any():
+            from ..packing import point_text
             from ..scene import SceneError
             i = int(np.flatnonzero(squeezed)[0])
             raise SceneError(
-                f"filament {i} at {tuple(x[i])} touches both plates (or the plate and its "
+                f"filament {i} at {point_text(x[i])} touches both plates (or the plate "
+                "and its "
                 "mirror): the paper's kinematic plate contact cannot compress a single "
                 "filament, so a tow needs at least two filament layers across its "
                 f"thickness (tow.semi_axes b = {model.scene.tow.semi_axes[1]} m, "

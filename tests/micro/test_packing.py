@@ -99,3 +99,22 @@ def test_the_packer_is_the_plain_relaxation_with_a_tree_each_sweep(monkeypatch, 
     monkeypatch.setattr(packing, "_NearPairs", lambda radius, skin: _tree_pairs)
     np.testing.assert_array_equal(fast, packing.random(a, b, 7e-6, vf, seed=seed,
                                                        quarter=quarter))
+
+
+@pytest.mark.parametrize("x", [
+    [[0.0, 0.0], [1.02, 0.0], [0.0, 1.5]],
+    [[0.0, 0.0], [0.0, 1.5], [1.02, 0.0]],
+    [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+    [[0.0, 0.0], [1.0, 0.0], [0.5, 0.8], [1.5, 0.8]],
+    [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 2.0]],
+])
+def test_the_outline_of_a_few_filaments_is_their_hull_counter_clockwise(x):
+    """3–5 filaments off one line (a tow given by a file): qhull's point at infinity
+    must not enter the outline, which is the convex hull, counter-clockwise."""
+    from scipy.spatial import ConvexHull
+    x = 1e-5 * np.array(x)
+    loop = packing.boundary_loop(x, 1e-5)
+    assert sorted(loop) == sorted(ConvexHull(x).vertices)
+    p = x[loop]
+    area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+    assert area > 0

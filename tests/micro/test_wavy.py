@@ -350,6 +350,19 @@ def test_the_section_envelope_is_a_wider_contact_geometry_with_the_fibres_own_be
     assert a.force.values[-1] > 1.2 * plain.force.values[-1]
 
 
+def test_a_filament_file_is_checked_at_the_envelope_and_says_so(tmp_path):
+    """Filaments given by a file touch at the envelope's diameter: fibres closer than
+    s d (but not than d) are refused, and the message names the envelope."""
+    from multiscale_tow.micro.model import build_model
+    path = tmp_path / "f.csv"
+    np.savetxt(path, [[0.0, 0.0], [1.02 * D, 0.0], [0.0, 1.5 * D]], delimiter=",")
+    scene = wavy_scene(**{"tow.filaments": str(path)})
+    build_model(scene)                                   # 1.02 d apart: they fit
+    with pytest.raises(SceneError, match=r"< the sections' envelope diameter "
+                       r"\(1\.05 × the fibre's"):
+        build_model(scene.replace({"contact.waviness_envelope": 1.05}))
+
+
 def test_the_envelope_key_is_validated():
     with pytest.raises(SceneError, match="needs contact.law = 'wavy'"):
         Scene.paper().replace({"contact.waviness_envelope": 1.05})
