@@ -144,13 +144,11 @@ def identified_factor(ident: dict, aspect: float) -> np.ndarray:
 def _meso_at(law, base, factors, strains, factor=None, *, cells_per_thickness=8,
              shear_ratio=None, lateral_stiffness_ratio=None):
     """The meso solve of one design point: its material from the law (times the
-    identified ``factor`` when given: an array per strain, or the dict of
-    :func:`identify`) and its scene; returns ``(dataset, material)``."""
+    identified ``factor`` per strain > 0, when given) and its scene; returns
+    ``(dataset, material)``."""
     scene = apply_factors(base, factors)
     mat = material_from_law(law, factors, shear_ratio=shear_ratio,
                             lateral_stiffness_ratio=lateral_stiffness_ratio)
-    if isinstance(factor, dict):
-        factor = identified_factor(factor, tow_aspect(scene))
     if factor is not None:
         mat = scaled_material(mat, strains, factor)
     ds = meso_for_scene(scene, mat, strains, cells_per_thickness=cells_per_thickness)
@@ -187,7 +185,8 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
     strains = cube.strain.values.astype(float)
     pos = strains > 0
     micro = np.array([micro_mean(stacked, rows)[0] for rows, _ in fitting])
-    log_aspect = np.log([tow_aspect(apply_factors(base, f)) for _, f in fitting])
+    aspects = [tow_aspect(apply_factors(base, f)) for _, f in fitting]
+    log_aspect = np.log(aspects)
     _, group = np.unique(np.round(log_aspect, 9), return_inverse=True)
     shapes = np.array([log_aspect[group == i].mean() for i in range(group.max() + 1)])
     ref = float(np.mean(log_aspect))
@@ -200,7 +199,8 @@ def identify(law: Law, cube, *, passes=IDENTIFY_PASSES, cells_per_thickness=8,
     for k in range(passes + 1):
         meso = np.full_like(micro, np.nan)
         for j, (rows, f) in enumerate(fitting):
-            ds, _ = _meso_at(law, base, f, strains, ident,
+            ds, _ = _meso_at(law, base, f, strains,
+                             identified_factor(ident, aspects[j]),
                              cells_per_thickness=cells_per_thickness, shear_ratio=shear_ratio,
                              lateral_stiffness_ratio=lateral_stiffness_ratio)
             if bool((ds.converged.values == 1).all()):
@@ -381,9 +381,13 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     conv = np.zeros((n, m), np.int8)
     wall, cells, status = np.zeros(n), np.zeros(n, np.int32), []
     F_sd = np.full((n, m), np.nan)
+    # the identified factor at each checked point's own aspect ratio
+    factors = [None if ident is None else
+               identified_factor(ident, tow_aspect(apply_factors(base, f)))
+               for _, f in chosen]
     for k, (rows, f) in enumerate(chosen):
         t0 = time.perf_counter()
-        ds, mat = _meso_at(law, base, f, strains, ident,
+        ds, mat = _meso_at(law, base, f, strains, factors[k],
                            cells_per_thickness=cells_per_thickness, shear_ratio=shear_ratio,
                            lateral_stiffness_ratio=lateral_stiffness_ratio)
         # the law stands for the ensemble: the micro force is the mean of the replicates
@@ -395,9 +399,8 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
         wall[k] = time.perf_counter() - t0
         if progress is not None:
             progress(k + 1, n)
-    point_factor = np.array([
-        _factor_on(strains, ident, None, values=None if ident is None else identified_factor(
-            ident, tow_aspect(apply_factors(base, f)))) for _, f in chosen]).reshape(n, m)
+    point_factor = np.array([_factor_on(strains, ident, None, values=fac)
+                             for fac in factors]).reshape(n, m)
     dF = np.abs(F_me - F_mi)
     peak = np.nanmax(np.abs(F_mi), axis=1)
     max_err = np.nanmax(dF, axis=1) / peak
