@@ -548,8 +548,8 @@ class _UpperPattern:
         # rank of each unique node pair, for the element lookup
         pair_rank = np.empty(len(und), dtype=np.int64)
         pair_rank[order] = rank
-        # every element's 16 entries (a, b): value s_a s_b k[a % 2, b % 2]; keep those
-        # in the upper triangle (p <= q) in element-major order, with their slot
+        # every element's upper entries (a, b) (p <= q of its 16): value
+        # s_a s_b k[a % 2, b % 2], with their slot
         comp = np.array([[0, 1], [1, 2]])                 # kxx, kxy, kyy
         srcs, signs, slots, grad_dofs, svs = [], [], [], [], []
         offset = 0
@@ -590,17 +590,13 @@ class _UpperPattern:
             signs.append((sv[e_idx, a_loc] * sv[e_idx, b_loc]))
             slots.append(slot)
             offset += 3 * m
-        self.src = np.concatenate(srcs)
-        self.sign = np.concatenate(signs)
         self.slot = np.concatenate(slots)
         # the tangent's values are a fixed linear map of the components: as a CSR
         # matrix (slots × components, duplicates summed), one sparse product per
         # tangent instead of a gather and a weighted bincount (measured at 12K
         # filaments: 2.5 ms a tangent before)
-        self.scatter = sp.csr_matrix((self.sign, (self.slot, self.src)),
-                                     shape=(nnz, offset))
-        self.grad_dofs = np.concatenate(grad_dofs)
-        self.sv = svs
+        self.scatter = sp.csr_matrix(
+            (np.concatenate(signs), (self.slot, np.concatenate(srcs))), shape=(nnz, offset))
         # the gradient as a fixed linear map of the element forces f (E, 2), taken
         # element-major (fx, fy of element 0, then of element 1, ...): entry (dof of
         # end a, 2 e + a % 2) is the end's sign
@@ -609,7 +605,8 @@ class _UpperPattern:
             cols.append((off + 2 * np.arange(len(sv))[:, None] + [0, 1, 0, 1]).ravel())
             off += 2 * len(sv)
         self.gather = sp.csr_matrix(
-            (np.concatenate([sv.ravel() for sv in svs]), (self.grad_dofs, np.concatenate(cols))),
+            (np.concatenate([sv.ravel() for sv in svs]),
+             (np.concatenate(grad_dofs), np.concatenate(cols))),
             shape=(nd, off))
         self.nnz = nnz
         self.sizes = [len(el.i) for el in sets]
