@@ -14,6 +14,7 @@ paper's laws is exactly eqs. (1)-(6).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.special import lambertw
@@ -59,10 +60,10 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
     # constants are the two kinds' scalars, spread over the pairs.
     kinds = (_band_constants(k, k_sep, w, -w), _band_constants(k, 0.0, w, -2 * w))
 
-    def spread(n):                # constant n of both kinds over the pairs
-        return np.where(bonded, kinds[0][n], kinds[1][n])
+    def spread(name):             # a constant of both kinds over the pairs
+        return np.where(bonded, getattr(kinds[0], name), getattr(kinds[1], name))
 
-    k_out, lo, hi, f_lo = spread(0), spread(1), spread(2), spread(4)
+    k_out, lo, hi, f_lo = spread("k_out"), spread("lo"), spread("hi"), spread("f_lo")
     above = gap >= hi
     inside = np.flatnonzero(~(above | (gap <= lo)))
     below_gap = gap - lo
@@ -70,7 +71,7 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
     stiff = np.where(above, k_out, k)
     if inside.size:
         # the band (a few pairs at most), evaluated on its pairs only
-        slope = spread(3)[inside]
+        slope = spread("slope")[inside]
         gm, lo_b, hi_b = gap[inside], lo[inside], hi[inside]
         f[inside] = k_out[inside] * hi_b - (
             _prim(k, slope, lo_b, hi_b) - _prim(k, slope, lo_b, gm))
@@ -78,9 +79,9 @@ def linear_contact(s, d, k, k_sep, bonded, band=KINK_BAND, energy=True):
     if not energy:
         return None, f, stiff
     e = np.where(above, k_out * gap * gap / 2,
-                 spread(6) + f_lo * below_gap + k * below_gap ** 2 / 2)
+                 spread("e_lo") + f_lo * below_gap + k * below_gap ** 2 / 2)
     if inside.size:
-        c, e_hi = spread(5)[inside], spread(7)[inside]
+        c, e_hi = spread("c")[inside], spread("e_hi")[inside]
         e[inside] = k_out[inside] * hi_b * hi_b / 2 - (
             c * (hi_b - gm) + e_hi - _prim2(k, slope, lo_b, gm))
     return e, f, stiff
@@ -96,17 +97,29 @@ def _prim2(k, slope, lo, g):
     return k * g * g / 2 + slope * (g - lo) ** 3 / 6
 
 
-def _band_constants(k, k_out, w, lo):
-    """One kind of pair's band, from its outer stiffness ``k_out`` and lower end ``lo``:
-    (k_out, lo, hi, slope, f_lo, c, e_lo, prim2(hi)), f_lo and e_lo the force and
-    energy at the lower end, c the force's constant."""
+class _Band(NamedTuple):
+    """One kind of pair's band: f_lo and e_lo the force and energy at its lower end,
+    c the force's constant, e_hi the tangent's double integral at its upper end."""
+    k_out: float
+    lo: float
+    hi: float
+    slope: float
+    f_lo: float
+    c: float
+    e_lo: float
+    e_hi: float
+
+
+def _band_constants(k, k_out, w, lo) -> _Band:
+    """One kind of pair's band, from its outer stiffness ``k_out`` and lower end
+    ``lo``."""
     hi = lo + 2 * w
     slope = (k_out - k) / (2 * w)
     f_lo = k_out * hi - (_prim(k, slope, lo, hi) - _prim(k, slope, lo, lo))
     c = k_out * hi - _prim(k, slope, lo, hi)
     e_lo = k_out * hi * hi / 2 - (c * (hi - lo) + _prim2(k, slope, lo, hi)
                                   - _prim2(k, slope, lo, lo))
-    return k_out, lo, hi, slope, f_lo, c, e_lo, _prim2(k, slope, lo, hi)
+    return _Band(k_out, lo, hi, slope, f_lo, c, e_lo, _prim2(k, slope, lo, hi))
 
 
 class JohnsonContact:
