@@ -164,17 +164,13 @@ def main(argv=None):
         r = rows["linear"][:, i]
         lo, hi = gutowski(vf, VA_BAND[1]), gutowski(vf, VA_BAND[0])
         mid = float(gutowski(vf, VA_MID))
-        mean = np.nanmean(w) if np.isfinite(w).any() else np.nan
+        mean = _seed_mean(w)
         ratio = (f"{mean / hi:.2f}–{mean / lo:.2f}" if np.isfinite(mean) else "not reached")
-        rigid = (f"{np.nanmean(r):.3g} Pa" if np.isfinite(r).any() else "not reached")
+        rigid = (f"{_seed_mean(r):.3g} Pa" if np.isfinite(r).any() else "not reached")
         print(f"| {vf:.2f} | {rigid} | {_fmt(mean)} ({_fmt(np.nanmin(w))}–{_fmt(np.nanmax(w))}) | "
               f"{_fmt(lo)}–{_fmt(hi)} | {_fmt(0.58 * mid)}–{_fmt(1.42 * mid)} | "
               f"{_fmt(float(toll(vf, 5)))} / {_fmt(float(toll(vf, 15)))} | {ratio} |")
-    wavy = rows["wavy"]
-    seen = np.isfinite(wavy).any(axis=0)         # Vf a seed reached (not all do at the ends)
-    mean_curve = np.full(vf_grid.shape, np.nan)
-    mean_curve[seen] = np.nanmean(wavy[:, seen], axis=0)
-    va = effective_va(vf_grid, mean_curve)
+    va = effective_va(vf_grid, _seed_mean(rows["wavy"]))
     table.attrs["effective_Va"] = va
     print(f"\nGutowski's form with V0 = {V0}, β = {BETA} fitted to the wavy model's mean "
           f"curve (Vf 0.55–0.71) by its Va alone: Va = {va:.3f} (AS4: 0.80–0.83)")
@@ -193,17 +189,12 @@ def main(argv=None):
             i = int(np.argmin(np.abs(vf_grid - vf)))
             w, c = rows["wavy"][:, i], rows["calibrated"][:, i]
             lo, hi = gutowski(vf, VA_BAND[1]), gutowski(vf, VA_BAND[0])
-            mw = np.nanmean(w) if np.isfinite(w).any() else np.nan
-            mc = np.nanmean(c) if np.isfinite(c).any() else np.nan
+            mw, mc = _seed_mean(w), _seed_mean(c)
             ratio = (f"{mc / hi:.2f}–{mc / lo:.2f}" if np.isfinite(mc) else "not reached")
             span = (f"({_fmt(np.nanmin(c))}–{_fmt(np.nanmax(c))})" if np.isfinite(mc) else "")
             print(f"| {vf:.2f} | {_fmt(mw)} | {_fmt(mc)} {span} | {_fmt(lo)}–{_fmt(hi)} | "
                   f"{ratio} |")
-        cal = rows["calibrated"]
-        seen_c = np.isfinite(cal).any(axis=0)
-        mean_c = np.full(vf_grid.shape, np.nan)
-        mean_c[seen_c] = np.nanmean(cal[:, seen_c], axis=0)
-        va_c = effective_va(vf_grid, mean_c)
+        va_c = effective_va(vf_grid, _seed_mean(rows["calibrated"]))
         table.attrs.update(waviness_envelope=envelope, effective_Va_calibrated=va_c)
         print(f"\nthe calibrated model's effective Va (the same fit): {va_c:.3f} "
               f"(the mapping aims at {VA_MID})")
@@ -215,6 +206,18 @@ def main(argv=None):
     _plot(vf_grid, rows, out / "compaction.png", what)
     print(f"\nwrote {out / 'compaction.nc'} and {out / 'compaction.png'}")
     return table
+
+
+def _seed_mean(curves):
+    """The mean over the seeds (axis 0) where a seed reached the Vf (not all do at the
+    ends), NaN where none did."""
+    curves = np.asarray(curves, float)
+    if curves.ndim == 1:                          # one Vf
+        return float(np.nanmean(curves)) if np.isfinite(curves).any() else np.nan
+    seen = np.isfinite(curves).any(axis=0)
+    mean = np.full(curves.shape[1], np.nan)
+    mean[seen] = np.nanmean(curves[:, seen], axis=0)
+    return mean
 
 
 def effective_va(vf, p):
