@@ -41,6 +41,16 @@ on a merit function. Two methods:
   by up to 7 % of their peaks), where the forces of the 5K–24K random tows of the
   benchmarks agreed to 6 digits.
 
+  The default order of the two factorisations is kept, in effect, while one of them
+  is saved: where the exact tangent was indefinite at the last iteration, a kept
+  direction of negative curvature is tried on the new one first (``_Curvature``: one
+  matrix-vector product, or power iterations on the projected factor). Where it
+  certifies ``vᵀ K v < 0`` the exact tangent is not factorised, because its inertia
+  would have said indefinite; otherwise it is, and decides as before. The steps, and
+  so the equilibria, are those of factorising the exact tangent first (tested to
+  round-off on whole paths). Measured on the 12K random tow: 402 factorisations
+  instead of 651, 250 of 253 tries certified.
+
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
 mechanism) neither converges reliably: Newton stalls at the bifurcations of the
@@ -296,6 +306,15 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     # (not with friction: on the literal lattice held by friction alone the shortcut
     # led the frozen descent to another equilibrium, at half the plate force)
     shortcut = opts.keep_projection and getattr(problem, "frictionless", False)
+    # minimise, projected, qdldl on the upper tangent: the kept direction of negative
+    # curvature of the exact tangent (``_Curvature``), carried from one increment to
+    # the next on the problem
+    curvature = None
+    if (KEEP_CURVATURE and need_energy and opts.projected and not shortcut
+            and project is not None and upper and factor.kind != "superlu"):
+        curvature = getattr(problem, "curvature", None)
+        if curvature is None:
+            curvature = problem.curvature = _Curvature(problem.stiffness_scale)
     res = np.inf
     history = []      # merits of the last iterations (non-monotone line search)
     for it in range(1, opts.max_iterations + 1):
@@ -323,29 +342,42 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
             return StepReport(False, it, res, "snap-through (energy below the stable "
                               "path's)", energy=energy, snapped=True)
         projected = False
+        step = None
         if shortcut and indefinite_at > 0 and res > REPROJECT_RESIDUAL * indefinite_at:
             # the exact tangent was indefinite earlier in this increment, and the
             # residual has not fallen tenfold since: it is not factorised again only to
             # be replaced (measured on random tows of 5K filaments: 1.93 factorisations
             # an iteration without, 1.38 with; 7 % more iterations, 7 % less time)
             K, projected = project(u), True
-        for _ in range(30):
-            lu, nneg = factor(K, shift * k, symmetric)
-            if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
-                break
-            if need_energy and opts.projected and not projected and project is not None:
-                # indefinite: the element-wise positive part of the tangent gives a
-                # Newton-like descent step, where a shift large enough to make the
-                # whole tangent definite damps the soft modes to a crawl
-                K, projected, indefinite_at = project(u), True, res
-                continue
-            shift = max(shift * 10, 1e-8)
-        else:
-            return StepReport(False, it, res, "the tangent could not be factorised "
-                              "by any shift")
+        elif curvature is not None and curvature.v is not None:
+            # the exact tangent was indefinite at the last iteration: where a kept
+            # direction still has negative curvature, the projected step is the one
+            # the loop below would take, found with one factorisation instead of two
+            step, K, projected = curvature.step(factor, K, project(u), shift * k,
+                                                -gf[problem.ordering], problem.ordering)
+        if step is None:
+            for _ in range(30):
+                lu, nneg = factor(K, shift * k, symmetric)
+                if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
+                    break
+                if need_energy and opts.projected and not projected and project is not None:
+                    # indefinite: the element-wise positive part of the tangent gives a
+                    # Newton-like descent step, where a shift large enough to make the
+                    # whole tangent definite damps the soft modes to a crawl
+                    if curvature is not None and nneg > 0:
+                        curvature.start(lu, problem.ordering)
+                    K, projected, indefinite_at = project(u), True, res
+                    continue
+                shift = max(shift * 10, 1e-8)
+            else:
+                return StepReport(False, it, res, "the tangent could not be factorised "
+                                  "by any shift")
+            if curvature is not None and not projected:
+                curvature.v = None
+            step = lu.solve(-gf[problem.ordering])
         perm = problem.ordering
         du = np.empty_like(gf)
-        du[perm] = lu.solve(-gf[perm])
+        du[perm] = step
         du[~free] = 0.0
         if not np.all(np.isfinite(du)):
             return StepReport(False, it, res, "the linear solve returned NaN")
@@ -396,6 +428,123 @@ def newton(problem, u, opts: NewtonOptions) -> StepReport:
     return StepReport(False, opts.max_iterations, res,
                       f"no convergence in {opts.max_iterations} Newton iterations "
                       f"(residual {res:.3g} of the force scale)")
+
+
+#: energy descent with the projection: order the two factorisations by a kept
+#: direction of negative curvature (``_Curvature``); off, the exact tangent is always
+#: factorised first (the same steps, one factorisation more where it is indefinite)
+KEEP_CURVATURE = True
+
+#: a direction certifies that the exact tangent is indefinite where its Rayleigh
+#: quotient is below −this × the stiffness scale (far above the round-off of the
+#: factorisation's inertia, which would decide the same way)
+CURVATURE_MARGIN = 1e-11
+
+#: candidates tried before the exact tangent is factorised after all: the kept
+#: direction, then power iterations on (projected)⁻¹ (negative part)
+CURVATURE_TRIES = 3
+
+
+class _Curvature:
+    """A direction of negative curvature of the exact tangent, kept between iterations.
+
+    The projected descent factorises the exact tangent ``K`` only to learn whether it
+    is definite, and where it is not (most iterations of a compacting random packing)
+    factorises the projected one ``Kp`` for the step. ``K = Kp − N``, ``N`` the
+    elements' negative parts, positive semidefinite; a vector ``v`` with
+    ``vᵀ K v < 0`` proves ``K`` indefinite without factorising it, and the step is then
+    ``Kp``'s, as it would have been. The candidates: the last iteration's direction,
+    then power iterations ``v ← Kp⁻¹ N v`` (their Rayleigh quotient ``vᵀNv / vᵀKp v``
+    grows to its largest, and exceeds 1 exactly where ``K`` is indefinite). Without a
+    certificate ``K`` is factorised, and its inertia decides as before; where it is
+    indefinite, its factor gives the next direction: ``z = P (I + L)⁻ᵀ s`` with ``s``
+    the indicator of the negative pivots, ``zᵀ K z = Σ dᵢ < 0``. The decisions, and so
+    the steps, are those of factorising ``K`` first (tested); a kept direction costs a
+    matrix-vector product, a power iteration a triangular solve more.
+    """
+
+    def __init__(self, scale):
+        self.scale = scale
+        self.v = None           # unit direction, in dof order
+        self.tries = self.certified = self.factorised = self.powered = 0
+        self._upper = None      # (pattern, csc matrix of its upper triangle)
+
+    def _quadratic(self, T, v, shift):
+        """vᵀ (K + shift I) v of an upper tangent."""
+        p = T.pattern
+        if self._upper is None or self._upper[0] is not p:
+            self._upper = (p, sp.csc_matrix((T.data, p.row, p.indptr), shape=T.shape))
+        U = self._upper[1]
+        U.data = T.data
+        d = T.data[p.diag_slot]
+        return 2.0 * float(v @ (U @ v)) - float(np.sum((d - shift) * v * v))
+
+    def _negative(self, T, v, shift):
+        return self._quadratic(T, v, shift) < -CURVATURE_MARGIN * self.scale * float(v @ v)
+
+    def start(self, lu, perm):
+        """The direction from the factor of an indefinite exact tangent (qdldl)."""
+        if not hasattr(lu, "factors"):
+            return
+        L, d, p = lu.factors()
+        t = np.where(d < 0, d, 0.0)         # D s
+        b = np.empty_like(t)
+        b[p] = t + L @ t                    # P (I + L) D s
+        z = lu.solve(b)
+        norm = float(np.linalg.norm(z))
+        if not np.isfinite(norm) or norm == 0:
+            return
+        self.v = np.empty_like(z)
+        self.v[perm] = z / norm
+
+    def step(self, factor, K, Kp, shift, rhs, perm):
+        """``(step, tangent, projected)`` in the tangent's order, or ``(None, K,
+        False)``: take the usual path (exact tangent first)."""
+        self.tries += 1
+        v = self.v[perm]
+        found = self._negative(K, v, shift)
+        if not found:
+            diff = Kp.data - K.data
+            slots = np.flatnonzero(diff)
+            if not slots.size:             # nothing projected: K is Kp
+                self.v = None
+                return None, K, False
+        lu, nneg = factor(Kp, shift)
+        if lu is None or nneg != 0:
+            return None, K, False
+        step = lu.solve(rhs)
+        if not found:
+            self.powered += 1
+            p = K.pattern
+            rows, cols, vals = p.row[slots], p.col[slots], diff[slots]
+            off = rows != cols
+            n = len(v)
+            for _ in range(CURVATURE_TRIES - 1):
+                Nv = (np.bincount(rows, vals * v[cols], n)
+                      + np.bincount(cols[off], vals[off] * v[rows[off]], n))
+                w = lu.solve(Nv)
+                norm = float(np.linalg.norm(w))
+                if not np.isfinite(norm) or norm == 0:
+                    break
+                v = w / norm
+                if self._negative(K, v, shift):
+                    found = True
+                    break
+        if found:
+            self.certified += 1
+            self.v[perm] = v
+            return step, Kp, True
+        # no certificate: the exact tangent's inertia decides
+        self.factorised += 1
+        luK, nnegK = factor(K, shift)
+        if luK is not None and nnegK == 0:
+            self.v = None
+            return luK.solve(rhs), K, False
+        if luK is not None and nnegK > 0:
+            self.start(luK, perm)
+        else:
+            self.v = None
+        return step, Kp, True
 
 
 #: energy descent with the projection: once the exact tangent was indefinite, the

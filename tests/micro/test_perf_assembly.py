@@ -237,7 +237,10 @@ def test_kept_projection_saves_factorisations_and_ends_at_the_same_state(monkeyp
     projected descent, which factorises the exact tangent first at every iteration,
     it needs fewer factorisations, and on this packing (no snap-through) it reaches
     the same equilibria (a tight tolerance, so that both are at the minimum and not
-    merely near it)."""
+    merely near it). (The default's kept direction of negative curvature is off here:
+    with it, the default needs fewer factorisations still, 68 against 80.)"""
+    import multiscale_tow.micro.newton as newton_module
+    monkeypatch.setattr(newton_module, "KEEP_CURVATURE", False)
     scene = Scene.paper().replace({
         "tow.symmetry": "full", "tow.packing": "random", "tow.semi_axes": [0.3e-3, 0.08e-3],
         "solver.method": "minimise", "solver.tolerance": 1e-8,
@@ -261,6 +264,123 @@ def test_kept_projection_saves_factorisations_and_ends_at_the_same_state(monkeyp
     assert n_kept < n_plain
     scale = float(np.abs(plain.force).max())
     np.testing.assert_allclose(kept.force, plain.force, rtol=0, atol=1e-6 * scale)
+
+
+def _indefinite_state():
+    """A compressed random tow whose exact tangent is indefinite: (problem, exact and
+    projected upper tangents, gradient), the tangents also dense in their order."""
+    pytest.importorskip("qdldl")
+    model, prob, u = _state(SCENES["full random"], strain=0.03)
+    _, g, K = prob.evaluate(u, upper=True)
+    Kp = prob.projected_tangent(u)
+    return prob, K, Kp, g
+
+
+def _plain_order_step(K, Kp, shift, rhs):
+    """The projected descent's step as ``newton`` takes it without the kept direction:
+    the exact tangent if its factorisation is definite, else the projected one's."""
+    lu, nneg = Factoriser("qdldl")(K, shift)
+    if lu is not None and nneg == 0:
+        return lu.solve(rhs), False
+    lu, nneg = Factoriser("qdldl")(Kp, shift)
+    assert lu is not None and nneg == 0
+    return lu.solve(rhs), True
+
+
+def test_negative_curvature_from_the_factor_of_an_indefinite_tangent():
+    """``_Curvature.start``: z = P (I + L)⁻ᵀ s, s on the negative pivots, has
+    zᵀ K z = Σ dᵢ < 0 (checked against the dense matrix), and the certificate holds
+    only where the dense matrix has a negative eigenvalue."""
+    from multiscale_tow.micro.newton import CURVATURE_MARGIN, _Curvature
+    prob, K, _, _ = _indefinite_state()
+    k = prob.stiffness_scale
+    A = K.full().toarray()
+    lam = np.linalg.eigvalsh(A)
+    assert lam[0] < -1e-6 * k                   # indefinite: the case in question
+    shift = 1e-10 * k
+    lu, nneg = Factoriser("qdldl")(K, shift)
+    assert nneg == int((lam + shift < 0).sum()) > 0
+    curv = _Curvature(k)
+    perm = prob.ordering
+    curv.start(lu, perm)
+    z = curv.v[perm]                            # the pattern's order
+    assert np.linalg.norm(z) == pytest.approx(1.0)
+    d = lu.factors()[1]
+    L, _, p = lu.factors()
+    # the unnormalised z's curvature is the sum of the negative pivots
+    zz = np.linalg.solve(np.eye(len(d)) + L.toarray().T, (d < 0).astype(float))
+    zfull = np.empty_like(zz)
+    zfull[p] = zz
+    np.testing.assert_allclose(zfull / np.linalg.norm(zfull), z, atol=1e-8)
+    As = A + shift * np.eye(len(A))
+    assert zfull @ As @ zfull == pytest.approx(d[d < 0].sum(), rel=1e-6)
+    assert curv._quadratic(K, z, shift) == pytest.approx(z @ As @ z, rel=1e-9)
+    # sound: a certificate only below the margin; none once the shift makes K definite
+    assert curv._negative(K, z, shift)
+    assert not curv._negative(K, z, -lam[0] + CURVATURE_MARGIN * k)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        v = rng.normal(size=len(z))
+        assert not curv._negative(K, v, -lam[0] * 1.001)
+
+
+@pytest.mark.parametrize("start", ["from the factor", "random", "definite"])
+def test_kept_direction_gives_the_plain_order_s_step(start):
+    """``_Curvature.step`` returns the step of factorising the exact tangent first
+    (the projected one's where it is indefinite, the exact one's where a shift makes
+    it definite), whichever direction it starts from: a certificate, power iterations,
+    or the exact factorisation's inertia."""
+    from multiscale_tow.micro.newton import _Curvature
+    prob, K, Kp, g = _indefinite_state()
+    k = prob.stiffness_scale
+    perm = prob.ordering
+    rhs = -g[perm]
+    lam0 = np.linalg.eigvalsh(K.full().toarray())[0]
+    shift = (-2 * lam0) if start == "definite" else 1e-10 * k
+    curv = _Curvature(k)
+    if start == "random":
+        curv.v = np.random.default_rng(1).normal(size=len(rhs))
+    else:
+        curv.start(Factoriser("qdldl")(K, 1e-10 * k)[0], perm)
+    want, projected = _plain_order_step(K, Kp, shift, rhs)
+    got, T, got_projected = curv.step(Factoriser("qdldl"), K, Kp, shift, rhs, perm)
+    assert got_projected == projected == (start != "definite")
+    assert T is (Kp if projected else K)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * np.abs(want).max())
+    # a certificate keeps the direction; a definite tangent ends it
+    assert (curv.v is None) == (start == "definite")
+    if start == "from the factor":
+        assert curv.certified == 1 and curv.factorised == 0
+
+
+def test_kept_negative_curvature_saves_factorisations_and_keeps_every_step(monkeypatch):
+    """The projected descent with the kept direction (``KEEP_CURVATURE``) against the
+    exact tangent factorised first at every iteration: the same decisions, so the
+    same path to round-off, with fewer factorisations."""
+    import multiscale_tow.micro.newton as newton_module
+    scene = Scene.paper().replace({
+        "tow.symmetry": "full", "tow.packing": "random", "tow.semi_axes": [0.3e-3, 0.08e-3],
+        "solver.method": "minimise", "loading.final_strain": 0.04, "loading.increments": 8})
+    calls = [0]
+    plain_call = Factoriser.__call__
+
+    def counted(self, *a, **k):
+        calls[0] += 1
+        return plain_call(self, *a, **k)
+
+    monkeypatch.setattr(Factoriser, "__call__", counted)
+    runs = {}
+    for kept in (True, False):
+        monkeypatch.setattr(newton_module, "KEEP_CURVATURE", kept)
+        calls[0] = 0
+        ds = solve(scene, progress=False)
+        assert ds.attrs["status"] == "completed" and bool(ds.converged.all())
+        runs[kept] = (ds, calls[0])
+    (kept, n_kept), (plain, n_plain) = runs[True], runs[False]
+    assert n_kept < n_plain
+    np.testing.assert_array_equal(kept.newton_iterations, plain.newton_iterations)
+    scale = float(np.abs(plain.force).max())
+    np.testing.assert_allclose(kept.force, plain.force, rtol=0, atol=1e-12 * scale)
 
 
 def test_a_tangent_is_freed_when_dropped():
