@@ -158,7 +158,11 @@ class _NearPairs:
     def __call__(self, x, dia):
         if dia > self.radius:
             raise ValueError("the pair radius exceeds the list's")
-        if self.at is None or np.max(np.abs(x - self.at)) > 0.5 * self.skin:
+        # (the length of a move, not its largest component: two centres moving
+        # diagonally towards each other by half the skin in x and in y close 1.41
+        # skins, and their pair could be missed)
+        moved = None if self.at is None else x - self.at
+        if moved is None or np.max(np.einsum("ij,ij->i", moved, moved)) > (0.5 * self.skin) ** 2:
             cand = cKDTree(x).query_pairs(self.radius + self.skin, output_type="ndarray")
             key = np.sort(cand[:, 0] * len(x) + cand[:, 1]) if len(cand) else np.zeros(0, int)
             self.i, self.j = key // len(x), key % len(x)

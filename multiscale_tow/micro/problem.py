@@ -210,8 +210,12 @@ class PlateProblem:
     # -- contact lists ------------------------------------------------------------
     def pairs(self, x):
         """Bonded pairs plus all pairs within d + margin (Verlet list, kept while valid)."""
-        if (self._pairs is None or
-                np.max(np.abs(x - self._search_at)) > 0.5 * self.skin):
+        # valid while no filament has moved more than half the skin (Euclidean: a
+        # pair left out then cannot have come within the interaction range; the
+        # largest component, used before, let two filaments moving diagonally
+        # towards each other close 1.41 skins)
+        dx = x - self._search_at if self._pairs is not None else None
+        if dx is None or np.max(np.einsum("ij,ij->i", dx, dx)) > (0.5 * self.skin) ** 2:
             cand = self.model.candidates(x, self.model.d + self.margin)
             keys = np.sort(cand.keys(self.model.n))
             old = getattr(self, "_cand_keys", None)

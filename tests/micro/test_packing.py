@@ -92,6 +92,24 @@ def test_the_packers_verlet_list_finds_what_a_fresh_tree_finds():
         near(x, 1.2 * D)
 
 
+def test_the_packers_verlet_list_sees_a_diagonal_approach():
+    """Two centres moving diagonally towards each other, each by 0.45 skins in x and in
+    y (less than half the skin per component, more in length), close 1.27 skins: the
+    list is rebuilt and their pair found (the largest component as the bound kept it,
+    and missed the pair)."""
+    skin, radius = 0.25 * D, 1.1 * D
+    x = np.array([[0.0, 0.0], [1.0, 1.0]]) * (radius + 1.05 * skin) / np.sqrt(2)
+    x = np.vstack([x, [[50 * D, 0.0], [0.0, 50 * D]]])
+    near = packing._NearPairs(radius, skin)
+    assert len(near(x, radius)[0]) == 0
+    step = 0.45 * skin * np.array([1.0, 1.0])
+    x[0] += step
+    x[1] -= step
+    pairs, _, s = near(x, radius)
+    np.testing.assert_array_equal(pairs, [[0, 1]])
+    assert s[0] < radius
+
+
 @pytest.mark.parametrize("case", [(0.25e-3, 0.06e-3, 0.6, 3, False), (0.2e-3, 0.1e-3, 0.7, 1, True)])
 def test_the_packer_is_the_plain_relaxation_with_a_tree_each_sweep(monkeypatch, case):
     a, b, vf, seed, quarter = case

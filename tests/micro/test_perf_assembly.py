@@ -178,6 +178,35 @@ def test_a_verlet_list_that_still_holds_is_kept():
     assert set(cand.keys(model.n)) <= set(again.keys(model.n))
 
 
+def test_a_verlet_list_misses_no_pair_of_a_diagonal_approach():
+    """Two filaments that move towards each other along a diagonal, each by less than
+    half the skin in x and in y but more than half of it in length, close more than
+    a skin: the list is searched again and holds their pair (with the largest
+    component as the bound it was kept, and the pair was missed)."""
+    model, prob, u = _state(SCENES["full random"], strain=0.0)
+    d, R = model.d, model.d + prob.margin - prob.skin         # R: interaction range
+    n = model.n
+    bonded = set(zip(model.bonded.i.tolist(), model.bonded.j.tolist()))
+    a, b = next((a, b) for a in range(n) for b in range(a + 1, n)
+                if (a, b) not in bonded and (b, a) not in bonded)
+
+    def listed(P):
+        return bool(np.any(((P.i == a) & (P.j == b)) | ((P.i == b) & (P.j == a))))
+
+    # every filament far from the others, on a coarse grid; a and b on a diagonal,
+    # just out of the list's reach
+    side = int(np.ceil(np.sqrt(n)))
+    x = 10 * d * np.stack(np.divmod(np.arange(n), side), axis=1).astype(float)
+    x[b] = x[a] + (R + 1.05 * prob.skin) / np.sqrt(2) * np.array([1.0, 1.0])
+    assert not listed(prob.pairs(x))
+    y = x.copy()
+    step = 0.45 * prob.skin * np.array([1.0, 1.0])
+    y[a] += step
+    y[b] -= step
+    assert np.linalg.norm(y[b] - y[a]) < R                   # now interacting
+    assert listed(prob.pairs(y))
+
+
 @pytest.mark.parametrize("name", ["quarter square (images, planes)", "full random"])
 def test_fast_gradient_is_the_plain_one(name):
     model, prob, u = _state(SCENES[name])
