@@ -469,18 +469,26 @@ class _Curvature:
         self.tries = self.certified = self.factorised = self.powered = 0
         self._upper = None      # (pattern, csc matrix of its upper triangle)
 
-    def _quadratic(self, T, v, shift):
-        """vᵀ (K + shift I) v of an upper tangent."""
+    def _upper_times(self, T, v):
+        """``U v``, U the upper triangle of an upper tangent (one matrix object per
+        pattern, its values replaced)."""
         p = T.pattern
         if self._upper is None or self._upper[0] is not p:
             self._upper = (p, sp.csc_matrix((T.data, p.row, p.indptr), shape=T.shape))
         U = self._upper[1]
         U.data = T.data
-        d = T.data[p.diag_slot]
-        return 2.0 * float(v @ (U @ v)) - float(np.sum((d - shift) * v * v))
+        return U @ v
 
-    def _negative(self, T, v, shift):
-        return self._quadratic(T, v, shift) < -CURVATURE_MARGIN * self.scale * float(v @ v)
+    def _quadratic(self, T, v, shift, Uv=None):
+        """vᵀ (K + shift I) v of an upper tangent (``Uv``: ``U v`` if known)."""
+        if Uv is None:
+            Uv = self._upper_times(T, v)
+        d = T.data[T.pattern.diag_slot]
+        return 2.0 * float(v @ Uv) - float(np.sum((d - shift) * v * v))
+
+    def _negative(self, T, v, shift, Uv=None):
+        return (self._quadratic(T, v, shift, Uv)
+                < -CURVATURE_MARGIN * self.scale * float(v @ v))
 
     def start(self, lu, perm):
         """The direction from the factor of an indefinite exact tangent (qdldl)."""
@@ -502,32 +510,29 @@ class _Curvature:
         False)``: take the usual path (exact tangent first)."""
         self.tries += 1
         v = self.v[perm]
-        found = self._negative(K, v, shift)
-        if not found:
-            diff = Kp.data - K.data
-            slots = np.flatnonzero(diff)
-            if not slots.size:             # nothing projected: K is Kp
-                self.v = None
-                return None, K, False
+        Uv = self._upper_times(K, v)
+        found = self._negative(K, v, shift, Uv)
+        if not found and np.array_equal(Kp.data, K.data):
+            self.v = None                  # nothing projected: K is Kp
+            return None, K, False
         lu, nneg = factor(Kp, shift)
         if lu is None or nneg != 0:
             return None, K, False
         step = lu.solve(rhs)
         if not found:
             self.powered += 1
-            p = K.pattern
-            rows, cols, vals = p.row[slots], p.col[slots], diff[slots]
-            off = rows != cols
-            n = len(v)
+            # power iterations v ← Kp⁻¹ N v = v − Kp⁻¹ K v (N = Kp − K)
+            U = self._upper[1]
+            d = K.data[K.pattern.diag_slot]
             for _ in range(CURVATURE_TRIES - 1):
-                Nv = (np.bincount(rows, vals * v[cols], n)
-                      + np.bincount(cols[off], vals[off] * v[rows[off]], n))
-                w = lu.solve(Nv)
+                Kv = Uv + U.T @ v - (d - shift) * v
+                w = v - lu.solve(Kv)
                 norm = float(np.linalg.norm(w))
                 if not np.isfinite(norm) or norm == 0:
                     break
                 v = w / norm
-                if self._negative(K, v, shift):
+                Uv = self._upper_times(K, v)
+                if self._negative(K, v, shift, Uv):
                     found = True
                     break
         if found:
