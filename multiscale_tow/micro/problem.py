@@ -352,7 +352,8 @@ class PlateProblem:
         pattern = self._sym_pattern
         if not sets:
             return np.zeros(2 * self.model.n)
-        return pattern.gather @ np.concatenate([f.ravel() for _, f, _ in sets])
+        return pattern.gather @ np.concatenate(
+            [f.ravel() for f in pattern.merged([f for _, f, _ in sets])])
 
     def gradient(self, u, plate=True):
         x = u.reshape(-1, 2)
@@ -556,38 +557,39 @@ class _UpperPattern:
         # s_a s_b k[a % 2, b % 2], with their slot
         comp = np.array([[0, 1], [1, 2]])                 # kxx, kxy, kyy
         srcs, signs, slots, grad_dofs, svs = [], [], [], [], []
+        # sets that are the first elements of set 0 again (the bonded pairs' stick
+        # springs): (set, count); their terms are added to set 0's before the maps,
+        # which then hold 40 % fewer entries at 12K filaments
+        self.repeats = []
+        repeat_slots = []
         offset = 0
-        for el in sets:
+        for k, el in enumerate(sets):
             m = len(el.i)
+            if slots and m <= len(sets[0].i) and all(
+                    np.array_equal(getattr(el, f), getattr(sets[0], f)[:m])
+                    for f in ("i", "j", "sj")):
+                self.repeats.append((k, m))
+                repeat_slots.append(slots[0][self.first_elem < m])
+                continue
             i, j = el.i.astype(np.int64), el.j.astype(np.int64)
             dofs = np.stack([2 * i, 2 * i + 1, 2 * j, 2 * j + 1], axis=1)
             sv = np.concatenate([-np.ones((m, 2)), el.sj], axis=1)
             grad_dofs.append(dofs.ravel())
             svs.append(sv)
-            if slots and m <= len(sets[0].i) and all(
-                    np.array_equal(getattr(el, f), getattr(sets[0], f)[:m])
-                    for f in ("i", "j", "sj")):
-                # the first elements of set 0 again (the bonded pairs' stick springs):
-                # their entries
-                first = self.first_elem < m
-                e_idx, a_loc, b_loc, slot = (self.first_elem[first], first_ab[0][first],
-                                             first_ab[1][first], slots[0][first])
-            else:
-                two = np.flatnonzero(i != j)
-                one = np.flatnonzero(i == j)
-                e_idx, a_loc, b_loc, slot = self._two_node_entries(
-                    i[two], j[two], wn, start, deg, und, pair_rank, n)
-                e_idx = two[e_idx]
-                if one.size:
-                    # a filament with its own image (across a symmetry plane): all 16
-                    # entries in its node's block, the upper ones kept and summed
-                    e1, a1, b1, s1 = self._one_node_entries(dofs[one], where, start, deg)
-                    e_idx = np.concatenate([e_idx, one[e1]])
-                    a_loc, b_loc = np.concatenate([a_loc, a1]), np.concatenate([b_loc, b1])
-                    slot = np.concatenate([slot, s1])
+            two = np.flatnonzero(i != j)
+            one = np.flatnonzero(i == j)
+            e_idx, a_loc, b_loc, slot = self._two_node_entries(
+                i[two], j[two], wn, start, deg, und, pair_rank, n)
+            e_idx = two[e_idx]
+            if one.size:
+                # a filament with its own image (across a symmetry plane): all 16
+                # entries in its node's block, the upper ones kept and summed
+                e1, a1, b1, s1 = self._one_node_entries(dofs[one], where, start, deg)
+                e_idx = np.concatenate([e_idx, one[e1]])
+                a_loc, b_loc = np.concatenate([a_loc, a1]), np.concatenate([b_loc, b1])
+                slot = np.concatenate([slot, s1])
             if not slots:
                 self.first_elem = e_idx                    # element of each entry, set 0
-                first_ab = (a_loc, b_loc)
             # (the set's components come component-major: kxx of all its elements,
             # then kxy, then kyy)
             srcs.append(offset + m * comp[a_loc % 2, b_loc % 2] + e_idx)
@@ -595,6 +597,8 @@ class _UpperPattern:
             slots.append(slot)
             offset += 3 * m
         self.slot = np.concatenate(slots)
+        self._repeat_slots = (np.concatenate(repeat_slots) if repeat_slots
+                              else np.zeros(0, np.int64))
         # the tangent's values are a fixed linear map of the components: as a CSR
         # matrix (slots × components, duplicates summed), one sparse product per
         # tangent instead of a gather and a weighted bincount (measured at 12K
@@ -615,6 +619,25 @@ class _UpperPattern:
         self.nnz = nnz
         self.sizes = [len(el.i) for el in sets]
         self._free = None
+
+    def merged(self, per_set):
+        """The sets' terms in the maps' columns: each repeated set's (``repeats``)
+        added to the first terms of set 0. ``per_set``: a tuple of component arrays,
+        or one array, per set."""
+        if not self.repeats:
+            return per_set
+        skip = {k for k, _ in self.repeats}
+        first = per_set[0]
+        if isinstance(first, tuple):
+            first = tuple(c.copy() for c in first)
+            for k, m in self.repeats:
+                for c, r in zip(first, per_set[k]):
+                    c[:m] += r
+        else:
+            first = first.copy()
+            for k, m in self.repeats:
+                first[:m] += per_set[k]
+        return [first] + [v for k, v in enumerate(per_set) if k and k not in skip]
 
     #: the upper entries of an element between two nodes: its end dofs (a, b) in
     #: 0..3 (0, 1: the first node's x, y; 2, 3: the second's), the two diagonal blocks,
@@ -683,6 +706,7 @@ class _UpperPattern:
             return mask
         n0 = len(self.first_elem)
         mask[self.slot[n0:]] = True
+        mask[self._repeat_slots] = True
         if dropped is not None:
             mask[dropped] = True
         if not pairs.size:
@@ -695,7 +719,7 @@ class _UpperPattern:
     def tangent(self, k3s, free, scale):
         """The constrained tangent's upper triangle from each set's (kxx, kxy, kyy)."""
         if k3s:
-            data = self.scatter @ np.concatenate([c for k in k3s for c in k])
+            data = self.scatter @ np.concatenate([c for k in self.merged(k3s) for c in k])
         else:
             data = np.zeros(self.nnz)
         if self._free is None or not np.array_equal(self._free, free):

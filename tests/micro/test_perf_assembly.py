@@ -214,7 +214,10 @@ def test_fast_gradient_is_the_plain_one(name):
     fast = prob.gradient(u)
     x = u.reshape(-1, 2)
     blocks = model.element_terms(x, prob.pairs(x), prob.rods, tangent=False, energy=False)[1]
-    np.testing.assert_array_equal(fast, model.gradient(blocks))
+    # (the stick springs' forces are added to their bonded pairs' before the sparse
+    # product: the same terms, summed in another order)
+    plain = model.gradient(blocks)
+    np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-13 * np.abs(plain).max())
 
 
 def _fresh_sym_terms(model, *args, **kwargs):
