@@ -63,7 +63,10 @@ def _run(cmd, env, tries=20):
     for _ in range(tries):
         b0, r0 = busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.time()
-        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        # (in the temporary directory: ``python -c`` puts its working directory first
+        # on sys.path, where a checkout would shadow PYTHONPATH or the installed one)
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                             cwd=tempfile.gettempdir())
         t1 = time.time()
         b1, r1 = busy_s(), resource.getrusage(resource.RUSAGE_CHILDREN)
         if out.returncode:

@@ -71,6 +71,9 @@ print(json.dumps({"filaments": int(model.full_count), "modelled": int(model.n),
 
 
 def _env():
+    # (the children run in the temporary directory: ``python -c`` puts its working
+    # directory first on sys.path, and a checkout there would shadow PYTHONPATH, the
+    # way to time another checkout)
     env = dict(os.environ)
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     env.setdefault("PYTHONPYCACHEPREFIX", os.path.join(tempfile.gettempdir(),
@@ -81,7 +84,8 @@ def _env():
 def run_case(changes):
     b0, start = busy_s(), time.perf_counter()
     out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(changes)],
-                         capture_output=True, text=True, timeout=1800, env=_env())
+                         capture_output=True, text=True, timeout=1800, env=_env(),
+                         cwd=tempfile.gettempdir())
     wall = time.perf_counter() - start
     b1 = busy_s()
     if out.returncode != 0:
@@ -95,7 +99,8 @@ def run_case(changes):
 def run_process(cmd):
     """Wall time of one whole process, and the machine's load meanwhile."""
     b0, start = busy_s(), time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=_env())
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=_env(),
+                         cwd=tempfile.gettempdir())
     wall = time.perf_counter() - start
     b1 = busy_s()
     if out.returncode != 0:
