@@ -445,6 +445,14 @@ CURVATURE_MARGIN = 1e-11
 CURVATURE_TRIES = 3
 
 
+def _dot(a, b):
+    """a · b without BLAS: OpenBLAS runs a dot product of more than 10,000 entries on
+    every core and its threads then spin, which kept a second core busy through the
+    random tows' solves (measured: machine load 1.55 instead of 1.0 for one solve, and
+    a sweep's workers would share their cores with it)."""
+    return float(np.add.reduce(a * b))
+
+
 class _Curvature:
     """A direction of negative curvature of the exact tangent, kept between iterations.
 
@@ -484,11 +492,11 @@ class _Curvature:
         if Uv is None:
             Uv = self._upper_times(T, v)
         d = T.data[T.pattern.diag_slot]
-        return 2.0 * float(v @ Uv) - float(np.sum((d - shift) * v * v))
+        return 2.0 * _dot(v, Uv) - _dot((d - shift) * v, v)
 
     def _negative(self, T, v, shift, Uv=None):
         return (self._quadratic(T, v, shift, Uv)
-                < -CURVATURE_MARGIN * self.scale * float(v @ v))
+                < -CURVATURE_MARGIN * self.scale * _dot(v, v))
 
     def start(self, lu, perm):
         """The direction from the factor of an indefinite exact tangent (qdldl)."""
@@ -499,7 +507,7 @@ class _Curvature:
         b = np.empty_like(t)
         b[p] = t + L @ t                    # P (I + L) D s
         z = lu.solve(b)
-        norm = float(np.linalg.norm(z))
+        norm = np.sqrt(_dot(z, z))
         if not np.isfinite(norm) or norm == 0:
             return
         self.v = np.empty_like(z)
@@ -527,7 +535,7 @@ class _Curvature:
             for _ in range(CURVATURE_TRIES - 1):
                 Kv = Uv + U.T @ v - (d - shift) * v
                 w = v - lu.solve(Kv)
-                norm = float(np.linalg.norm(w))
+                norm = np.sqrt(_dot(w, w))
                 if not np.isfinite(norm) or norm == 0:
                     break
                 v = w / norm
