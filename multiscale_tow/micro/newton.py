@@ -34,12 +34,13 @@ on a merit function. Two methods:
   packings 20–25 % fewer. With ``keep_projection`` (``solver.descent =
   "projected_kept"``), once the exact tangent was indefinite in an increment, the
   projected one is used directly until the residual has fallen tenfold
-  (``REPROJECT_RESIDUAL``), so an iteration costs one factorisation, not two. It is
-  not the default: it changes which equilibrium a packing that snaps through ends
-  in (measured on the default design's die packings: 1 of 6 replicates of a point
-  ended 25 % of its peak force away, and the replicate means of the 16 points moved
-  by up to 7 % of their peaks), where the forces of the 5K–24K random tows of the
-  benchmarks agreed to 6 digits.
+  (``REPROJECT_RESIDUAL``), without asking the exact one. It is not the default: it
+  changes which equilibrium a packing that snaps through ends in (measured on the
+  default design's die packings: 1 of 6 replicates of a point ended 25 % of its peak
+  force away, and the replicate means of the 16 points moved by up to 7 % of their
+  peaks), where the forces of the 5K–24K random tows of the benchmarks agreed to 6
+  digits; and since the kept direction below it saves nothing (12K random tow: 538
+  factorisations against the default's 418).
 
   The default order of the two factorisations is kept, in effect, while one of them
   is saved: where the exact tangent was indefinite at the last iteration, a kept
@@ -48,8 +49,8 @@ on a merit function. Two methods:
   certifies ``vᵀ K v < 0`` the exact tangent is not factorised, because its inertia
   would have said indefinite; otherwise it is, and decides as before. The steps, and
   so the equilibria, are those of factorising the exact tangent first (tested to
-  round-off on whole paths). Measured on the 12K random tow: 402 factorisations
-  instead of 651, 250 of 253 tries certified.
+  round-off on whole paths). Measured on the 12K random tow: 418 factorisation
+  calls instead of 667 (24K: 511 instead of 904), 250 of 253 tries certified.
 
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
