@@ -475,7 +475,7 @@ class _Curvature:
     def __init__(self, scale):
         self.scale = scale
         self.v = None           # unit direction, in dof order
-        self.tries = self.certified = self.factorised = self.powered = 0
+        self.certified = self.factorised = 0     # counts (read by the tests)
         self._upper = None      # (pattern, csc matrix of its upper triangle)
 
     def _upper_times(self, T, v):
@@ -517,7 +517,6 @@ class _Curvature:
     def step(self, factor, K, Kp, shift, rhs, perm):
         """``(step, tangent, projected)`` in the tangent's order, or ``(None, K,
         False)``: take the usual path (exact tangent first)."""
-        self.tries += 1
         v = self.v[perm]
         Uv = self._upper_times(K, v)
         found = self._negative(K, v, shift, Uv)
@@ -529,7 +528,6 @@ class _Curvature:
             return None, K, False
         step = lu.solve(rhs)
         if not found:
-            self.powered += 1
             # power iterations v ← Kp⁻¹ N v = v − Kp⁻¹ K v (N = Kp − K)
             U = self._upper[1]
             d = K.data[K.pattern.diag_slot]
