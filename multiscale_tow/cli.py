@@ -393,8 +393,10 @@ def _add_export(sub):
                         "[Pa] (default: fibre modulus x Vf0, where the law has a fibre "
                         "modulus)")
     p.add_argument("--shear-ratio", type=float, default=None, metavar="G",
-                   help="vumat, umat-fs: transverse shear modulus over the compaction "
-                        "slope (default: the law's stated value, else 0.1)")
+                   help="vumat, umat-fs: the constant transverse shear modulus as a "
+                        "fraction, in [0, 1), of the largest one that leaves the law's "
+                        "plate compaction pressure >= 0 (default: the law's stated "
+                        "value, else 0.1)")
     p.add_argument("--longitudinal-shear", type=float, default=None, metavar="PA",
                    help="vumat, umat-fs: the shear modulus GL along the fibres [Pa] "
                         "(default: shear ratio x the law's secant at its largest strain)")

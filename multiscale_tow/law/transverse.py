@@ -42,7 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TransverseMaterial", "VOIGT_UMAT", "VOIGT_VUMAT", "props", "from_props"]
+__all__ = ["TransverseMaterial", "VOIGT_UMAT", "VOIGT_VUMAT", "plate_calibration", "props",
+           "from_props"]
 
 #: tensor components of Abaqus/Standard (UMAT) and Abaqus/Explicit (VUMAT), 0-based
 VOIGT_UMAT = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
@@ -249,24 +250,33 @@ class TransverseMaterial:
     @classmethod
     def from_law(cls, law, at, units="SI", shear_ratio=None, axial_modulus=None,
                  longitudinal_shear=None, points=33, extrapolate=False, defaults=None):
-        """The material of a plate-compression law ``p(ε)`` at the design point ``at``.
+        """The material of a plate-compression law ``p(ε)`` at the design point ``at``,
+        built so that plate compaction, ``F = diag(1, 1, λ)`` with the fibres along 1,
+        gives the law back: ``σ33 = −p(1 − λ)``.
 
         ASSUMPTIONS, until a law carries identified transverse and axial constants:
 
-        * ``pc(Jt) = p(1 − Jt)``: the plate (uniaxial-strain) pressure read as the
-          compaction pressure of the transverse area ratio (slopes: ``−p'``, exact);
-        * ``μ(Jt) = shear_ratio · p'(1 − Jt)`` (default ``law.lateral["shear_ratio"]``,
-          else ``MESO_SHEAR_RATIO`` = 0.1, the meso model's assumption), slopes by
-          PCHIP through the knot values (monotone: μ stays ≥ 0);
+        * a **constant** transverse shear modulus (the distortion energy ``μ β`` in
+          the distortion invariant alone, as Charmetant and Boisse's forming
+          materials), ``μ = shear_ratio · μ_max`` (default ``law.lateral
+          ["shear_ratio"]``, else ``MESO_SHEAR_RATIO`` = 0.1), where
+          ``μ_max = min(p'(0), min_ε p(ε) / a(ε))`` over the table's strains, with
+          ``a(λ) = (1/λ² − 1)/2`` the distortion stress of plate compaction per unit
+          μ: the largest constant μ that leaves the compaction pressure ≥ 0;
+        * ``pc(Jt) = p(1 − Jt) − μ a(Jt)``, ``dpc/dJt = −p'(1 − Jt) + μ / Jt³``
+          (exact): the compaction pressure is the law less the distortion stress it
+          carries in plate compaction, so that ``σ33 = −pc − μ a = −p`` (exactly at
+          the knots, and to the interpolation of ``μ a`` between them);
         * ``GL = shear_ratio · p(ε_max) / ε_max`` (the secant at the validity's end);
         * ``E1 = fibre modulus · Vf0``: the fibre modulus from ``at["fiber_modulus"]``
           or the law's design (``[base.fiber] modulus``), Vf0 from the law's Vf0
           regression; else ``axial_modulus`` [Pa] must be given.
 
+        ``shear_ratio`` must lie in [0, 1); the compaction pressure must rise with
+        compaction (``dpc/dJt ≤ 0`` at the knots), else an ``ExportError`` says where.
         Knots: the spline laws' own strain knots (the Hermite table is then the law's
         PCHIP exactly), else ``points`` knots evenly from Jt = 1 to 1 − ε_max.
         Stresses in ``units`` (``law.export.UNITS``)."""
-        from scipy.interpolate import PchipInterpolator
         from .export import ExportError, check_at, unit_system as _units
         from .law import MESO_SHEAR_RATIO, SPLINES, ValidityWarning
         scale, sname, _ = _units(units)
@@ -300,12 +310,53 @@ class TransverseMaterial:
             axial_modulus = float(ef) * vf0
             notes = notes + [f"E1 = fibre modulus {float(ef):g} Pa x Vf0 {vf0:.4g}"]
         gl = ratio * secant if longitudinal_shear is None else float(longitudinal_shear)
-        mu = ratio * dp
-        mu_slope = -PchipInterpolator(eps, mu).derivative()(eps)
-        notes = notes + [f"assumed: mu(Jt) = {ratio:g} dp/deps, GL = {ratio:g} x secant "
-                         f"at strain {emax:g}, pc(Jt) = p(1 - Jt)"]
-        return cls(axial_modulus * scale, gl * scale, vf0, 1.0 - eps, p * scale,
-                   -dp * scale, mu * scale, mu_slope * scale, sname, tuple(notes))
+        mu, pc, dpc = plate_calibration(eps, p, dp, ratio)
+        notes = notes + [f"assumed: mu = {ratio:g} x {mu / ratio if ratio else 0.0:.6g} Pa "
+                         "(constant; the largest that keeps pc >= 0), GL = "
+                         f"{ratio:g} x secant at strain {emax:g}, pc(Jt) = p(1 - Jt) - "
+                         "mu (1/Jt^2 - 1)/2 (plate compaction gives the law)"]
+        lam = 1.0 - eps
+        return cls(axial_modulus * scale, gl * scale, vf0, lam, pc * scale, dpc * scale,
+                   np.full(lam.shape, mu * scale), np.zeros(lam.shape), sname, tuple(notes))
+
+
+def plate_calibration(eps, p, dp, shear_ratio):
+    """``(μ, pc, dpc/dJt)`` of :meth:`TransverseMaterial.from_law` at the strains
+    ``eps`` (the first 0) of a law's pressure ``p`` and slope ``dp`` [stress]: the
+    constant shear modulus ``shear_ratio · μ_max`` and the compaction pressure at
+    ``Jt = 1 − ε`` with which plate compaction gives ``σ33 = −p``.
+
+    >>> e = np.array([0.0, 0.1, 0.2])
+    >>> mu, pc, _ = plate_calibration(e, 1e3 * e, np.full(3, 1e3), 0.5)
+    >>> lam = 1 - e
+    >>> bool(np.allclose(pc + mu * (1 / lam ** 2 - 1) / 2, 1e3 * e))   # σ33 = −p
+    True
+    """
+    from .export import ExportError
+    ratio = float(shear_ratio)
+    if not (np.isfinite(ratio) and 0.0 <= ratio < 1.0):
+        raise ExportError(f"shear ratio {ratio!r}: the transverse shear modulus is that "
+                          "fraction of the largest one the law admits, in [0, 1)")
+    lam = 1.0 - eps
+    a = (1.0 / lam ** 2 - 1.0) / 2.0
+    mu_max = float(min(dp[0], np.min(p[1:] / a[1:])))
+    if not mu_max > 0:
+        raise ExportError("the law's slope at strain 0 is 0 (or its pressure is not "
+                          "positive): no constant transverse shear modulus leaves its "
+                          "plate compaction pressure >= 0 at small strain, so no "
+                          "finite-strain material is written")
+    mu = ratio * mu_max
+    pc = p - mu * a
+    pc[0] = 0.0
+    dpc = -dp + mu / lam ** 3
+    rising = dpc <= 0
+    if not rising.all():
+        bad = ", ".join(f"{e:g}" for e in eps[~rising][:5])
+        raise ExportError(f"with shear ratio {ratio:g} the compaction pressure falls as "
+                          f"the tow compacts at strain {bad} (the law's slope is below "
+                          "the distortion stiffness mu/Jt^3 there): give a smaller "
+                          "--shear-ratio")
+    return mu, pc, dpc
 
 
 def _design_fibre_modulus(law):

@@ -77,9 +77,39 @@ def test_plate_compaction_is_the_pressure_and_the_distortion_term(material):
     np.testing.assert_allclose(sig[:, 1, 1], -pc + dmu * beta + mu * (1 / lam ** 2 - 1) / 2,
                                rtol=1e-12)
     np.testing.assert_allclose(sig[:, 0, 0], 0, atol=1e-12 * pc.max())
-    # the table is the law: pc(1 − ε) = p(ε)
+
+
+def test_plate_compaction_gives_the_law_back(material):
+    """The material of a law, compacted as the law was measured (F = diag(1, 1, λ)),
+    carries the law's pressure: σ33 = −p(1 − λ), between the table's knots too; its
+    shear modulus is constant, the given fraction of the largest that keeps pc ≥ 0."""
     law = fit(synthetic_cube("toll"), model="toll")
-    np.testing.assert_allclose(pc, law.stress(eps, **AT), rtol=1e-5)
+    emax = law.validity["strain"]["max"]
+    eps = np.linspace(emax / 400, emax, 400)
+    sig = material.cauchy(np.array([compacted(e) for e in eps]))
+    # between the knots: the cubic Hermite table of a Toll curve (33 knots) is within
+    # 1e-6 of it; at the knots the plate stress is the law to round-off
+    np.testing.assert_allclose(-sig[:, 2, 2], law.stress(eps, **AT), rtol=1e-5)
+    lam = material.knots[1:]
+    at_knots = material.cauchy(np.array([compacted(1 - x) for x in lam]))[:, 2, 2]
+    np.testing.assert_allclose(-at_knots, law.stress(1 - lam, **AT), rtol=1e-12)
+    assert np.all(material.shear == material.shear[0]) and np.all(material.shear_slope == 0)
+    # μ_max from the law alone: the smallest of p'(0) and p / a over the table
+    knots = np.linspace(0, emax, 33)
+    a = (1 / (1 - knots[1:]) ** 2 - 1) / 2
+    mu_max = min(float(law.tangent(0.0, **AT)), float(np.min(law.stress(knots[1:], **AT) / a)))
+    assert material.shear[0] == pytest.approx(0.1 * mu_max, rel=1e-12)
+    assert np.all(material.pressure[1:] > 0) and np.all(material.pressure_slope < 0)
+
+
+def test_a_shear_ratio_the_law_cannot_carry_is_refused():
+    from multiscale_tow.law.export import ExportError
+    law = fit(synthetic_cube("toll"), model="toll")
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(ExportError, match="shear ratio"):
+            TransverseMaterial.from_law(law, AT, shear_ratio=bad)
+    m = TransverseMaterial.from_law(law, AT, shear_ratio=0.9)
+    assert np.all(m.pressure[1:] > 0)
 
 
 def test_objectivity(material):
