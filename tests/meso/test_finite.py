@@ -64,6 +64,25 @@ def test_b_compaction_in_a_die_gives_the_materials_stress(wall_ratio):
     np.testing.assert_allclose(ds.bottom_force, ds.force, rtol=1e-9, atol=1e-9)
 
 
+
+def test_a_laws_material_in_a_die_carries_the_law():
+    """The material of a fitted law (``TransverseMaterial.from_law``) in the die, the
+    test the law was measured in: plate force = p(ε) × the tow's width, from the law
+    itself, to the material table's interpolation (a Toll curve of 33 knots)."""
+    from multiscale_tow.law import fit
+    from tests.law.test_law import synthetic_cube
+    law = fit(synthetic_cube("toll"), model="toll")
+    at = {"aspect_ratio": 4.0, "fiber_modulus": 3e11}
+    mat = TransverseMaterial.from_law(law, at)
+    W = 2 * L
+    rect = np.array([[0, 0], [W, 0], [W, L], [0, L]])
+    emax = law.validity["strain"]["max"]
+    strains = np.linspace(0.0, emax, 6)
+    ds = compress_finite(polygon_mesh(rect, L / 5), mat, strains, wall=W)
+    assert ds.attrs["status"] == "completed"
+    np.testing.assert_allclose(ds.force[1:], law.stress(strains[1:], **at) * 2 * W,
+                               rtol=1e-5)
+
 def _bonded_press(op, eps):
     """Symmetry planes, the top face pushed down by eps (bonded), the side free."""
     fc = op.face_centres[op.bface]
