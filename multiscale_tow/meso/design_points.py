@@ -18,7 +18,8 @@ from .material import Material
 from .mesh import ellipse_outline, polygon_mesh, quarter_outline
 from .solve import compress
 
-__all__ = ["CheckError", "material_from_law", "meso_for_scene", "select_points", "micro_mean"]
+__all__ = ["CheckError", "material_from_law", "meso_for_scene", "select_points", "micro_mean",
+           "TENSION_BAND"]
 
 
 class CheckError(ValueError):
@@ -53,8 +54,27 @@ def material_from_law(law: Law, factors: dict, *, shear_ratio=None,
                     description={"kind": "law", "model": law.model, "factors": f})
 
 
-def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thickness=8):
-    """Build the quarter outline of ``scene``'s filaments, mesh it and compress it."""
+#: the finite-strain model of a free tow blends its material's tension cut-off over
+#: this width in Jt (``meso.finite.tension_band_pk1``): with the sharp cut-off Newton
+#: cycles on the faces near Jt = 1 of a tow that spreads under the plate (measured on
+#: the free-sided example design's tows: no convergence past 1 % strain)
+TENSION_BAND = 2e-3
+
+
+def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
+                   finite=False):
+    """Build the quarter outline of ``scene``'s filaments, mesh it and compress it.
+
+    ``material``: a :class:`~.material.Material` (the small-strain model,
+    ``meso.solve.compress``), or with ``finite`` a finite-strain material such as
+    ``law.transverse.TransverseMaterial`` (``meso.finite.compress_finite``, fibres
+    along the tow). At finite strain a free tow carries the scene's coating belt,
+    E_r h = ``coating.modulus`` × ``coating.thickness``, and its material's tension
+    cut-off blended over ``TENSION_BAND``; in a die it carries none of either: in
+    the uniaxial strain of a tow that fills the die the belt along the plate keeps
+    its length and the belt along the walls shortens, so a tension-only belt is slack.
+    """
+    press = _press(scene, material, finite)
     model = build_model(scene)
     X = model.X
     centre = (0.0, 0.0) if model.quarter else (
@@ -72,7 +92,7 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
         top = float(X[:, 1].max()) + dc / 2 - centre[1]
         poly = np.array([[0.0, 0.0], [right, 0.0], [right, top], [0.0, top]])
         mesh = polygon_mesh(poly, top / cells_per_thickness)
-        return compress(mesh, material, strains, top=top, wall=right)
+        return press(mesh, strains, top=top, wall=right)
     if t.packing == "random" or t.filaments or scene.contact.law == "wavy":
         # a disordered packing's upper envelope is a staircase of single filaments: the
         # continuum is the ellipse that envelops it (where the tow's Vf is measured)
@@ -81,7 +101,20 @@ def meso_for_scene(scene: Scene, material: Material, strains, *, cells_per_thick
         poly = quarter_outline(X, dc, centre)
     top = float(poly[:, 1].max())
     mesh = polygon_mesh(poly, top / cells_per_thickness)
-    return compress(mesh, material, strains, top=top)
+    return press(mesh, strains, top=top)
+
+
+def _press(scene, material, finite):
+    """``press(mesh, strains, top=, wall=)``: the plate press of the chosen model."""
+    if not finite:
+        return lambda mesh, strains, **where: compress(mesh, material, strains, **where)
+    from .finite import compress_finite
+    if scene.loading.lateral == "die":
+        belt, band = 0.0, 0.0
+    else:
+        belt, band = scene.coating.modulus * scene.coating.thickness, TENSION_BAND
+    return lambda mesh, strains, **where: compress_finite(
+        mesh, material, strains, belt_stiffness=belt, tension_band=band, **where)
 
 
 def select_points(law: Law, cube, points="held-out"):

@@ -19,26 +19,34 @@ Where Newton struggles: the material carries no transverse tension (``pc = 0`` f
 ``TransverseMaterial.linear``), the stiffness of every face near ``Jt = 1`` jumps, and
 under a plate on a free tow, where many faces sit there, Newton can cycle; the belt's
 slack/taut switch and the concentrated belt force at a sharp corner of the outline add
-to it. Such a strain is cut back and, failing that, reported (``status`` "failed"),
-never returned as a number. A compaction law with zero slope at ``Jt = 1`` (a power
-law ``p ∝ εⁿ``, n > 1) is smooth there.
+to it. Two remedies, both measured on the free-sided example design's tows with the
+material of their core law (``studies/finite_check.py``): ``tension_band`` blends the
+cut-off over a width in Jt (:func:`tension_band_pk1`; ``meso_for_scene`` uses 2e-3 on
+free tows), and a plate position that fails with the belt is solved again through a
+continuation in the belt's stiffness (``BELT_CONTINUATION``). Without them the three
+held-out tows stopped at 0–1 % strain; with them they reach 5–13 %. Such a strain is
+cut back and, failing that, reported (``status`` "failed"), never returned as a number.
+A compaction law with zero slope at ``Jt = 1`` (a power law ``p ∝ εⁿ``, n > 1) is
+smooth there.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .belt import Belt, belt_load
+from ..law.transverse import _det
 from .fv import Operator
 from ..stepping import step_through
 from .solve import _META as _SMALL_STRAIN_META
 from .solve import ROUND_OFF, Boundary, PressSteps, press_setup, strain_dataset
 
-__all__ = ["PlaneStrain", "solve_finite", "compress_finite", "residual"]
+__all__ = ["PlaneStrain", "solve_finite", "compress_finite", "residual", "tension_band_pk1",
+           "BELT_CONTINUATION"]
 
 COMPLEX_STEP = 1e-30     #: imaginary step of the tangent
 
@@ -55,13 +63,28 @@ class PlaneStrain:
     """
     material: object
     a0: tuple = (0.0, 0.0, 1.0)
+    #: the width δ in Jt over which the material's tension cut-off is blended (0: the
+    #: material as it is): see :func:`tension_band_pk1`
+    tension_band: float = 0.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.tension_band) and self.tension_band >= 0):
+            raise ValueError(f"tension_band = {self.tension_band!r}: finite and >= 0")
+        if self.tension_band and not hasattr(self.material, "pressure_slope"):
+            raise ValueError("tension_band needs a material with a compaction table "
+                             "(pressure_slope), such as law.transverse.TransverseMaterial")
 
     def _pk1(self, H):
         F = np.zeros(H.shape[:-2] + (3, 3), H.dtype)
         F[..., :2, :2] = H + np.eye(2)
         F[..., 2, 2] = 1.0
-        tau = self.material.kirchhoff(F, np.asarray(self.a0, float))
-        return (tau @ np.swapaxes(np.linalg.inv(F), -1, -2))[..., :2, :2]
+        a0 = np.asarray(self.a0, float)
+        Fit = np.swapaxes(np.linalg.inv(F), -1, -2)
+        P = self.material.kirchhoff(F, a0) @ Fit
+        if self.tension_band:
+            P = P + tension_band_pk1(F, Fit, a0, float(self.material.pressure_slope[0]),
+                                     self.tension_band)
+        return P[..., :2, :2]
 
     def stress(self, H):
         """P (n, 2, 2) [stress] for displacement gradients H (n, 2, 2)."""
@@ -77,6 +100,33 @@ class PlaneStrain:
     def modulus(self):
         """The largest entry of dP/dH at F = I [stress]: the small-strain stiffness."""
         return float(np.abs(self.tangent(np.zeros((1, 2, 2)))[1]).max())
+
+
+def tension_band_pk1(F, Fit, a0, slope, band):
+    """The first Piola–Kirchhoff stress of the blend of a tow material's tension
+    cut-off: where the transverse area ratio ``Jt = det F / |F a0|`` exceeds 1 (a dry
+    tow carries no transverse tension, so its compaction stiffness ``−slope`` =
+    −dpc/dJt at Jt = 1 drops to 0 there), the compaction pressure continues as
+    ``pc = slope (x − x²/(2 band))`` for ``x = Jt − 1`` in (0, band) and
+    ``slope · band / 2`` beyond: its stiffness falls to 0 over ``band`` instead of at
+    once, at the price of a tension of at most ``|slope| band / 2``. The energy
+    ``−∫ pc dJt`` gives ``P = −pc Jt (F⁻ᵀ − a ⊗ a0 / |a|²)``, ``a = F a0`` (``Fit`` is
+    ``F⁻ᵀ``; complex ``F`` allowed, for the complex-step tangent).
+
+    >>> F = np.diag([1.01, 1.0, 1.0]); Fit = np.linalg.inv(F).T    # Jt = 1.01, fibre z
+    >>> P = tension_band_pk1(F, Fit, np.array([0.0, 0.0, 1.0]), -100.0, 0.02)
+    >>> round(float(P[0, 0]), 6)          # pc = -100 (0.01 - 0.0025) = -0.75: tension
+    0.75
+    """
+    a = F @ a0
+    lf2 = np.sum(a * a, axis=-1)
+    jt = _det(F) / np.sqrt(lf2)
+    x = jt - 1.0
+    xr = np.real(x)
+    xb = np.where(xr < band, x, band)
+    pc = np.where(xr > 0, slope * (xb - xb * xb / (2 * band)), 0.0)
+    outer = a[..., :, None] * a0[None, :] / lf2[..., None, None]
+    return (-pc * jt)[..., None, None] * (Fit - outer)
 
 
 def _block(B, nf):
@@ -214,9 +264,33 @@ class _Press:
         return Boundary(fixed, value), y_plate
 
 
+#: where a plate position fails with the whole belt, it is solved again with the belt's
+#: stiffness raised through these fractions, each solve starting from the last (a
+#: belt far stiffer than the tow, E_r h / (μ L) ~ 10³ on the free wavy tows, is what
+#: Newton's method did not carry there from the last plate position's state)
+BELT_CONTINUATION = (0.01, 0.03, 0.1, 0.3, 1.0)
+
+
 def _at_plate(pr: _Press, eps, U_start, active):
     """Newton and the contact active set at one plate position:
-    ``(U or None, active, newton iterations, passes, info)``."""
+    ``(U or None, active, newton iterations, passes, info)``; with a belt, where that
+    fails, the continuation in the belt's stiffness (``BELT_CONTINUATION``)."""
+    out = _at_plate_once(pr, eps, U_start, active)
+    if out[0] is not None or pr.belt is None:
+        return out
+    U, act, iters, loops = U_start, active, out[2], out[3]
+    for fraction in BELT_CONTINUATION:
+        step = replace(pr, belt=replace(pr.belt, stiffness=pr.belt.stiffness * fraction))
+        U_f, act, n, k, info = _at_plate_once(step, eps, U, act)
+        iters, loops = iters + n, loops + k
+        if U_f is None:
+            return None, act, iters, loops, info
+        U = U_f
+    return U, act, iters, loops, info
+
+
+def _at_plate_once(pr: _Press, eps, U_start, active):
+    """:func:`_at_plate` without the continuation."""
     op, nc, nb = pr.op, pr.op.n_cells, pr.op.n_bfaces
     yb = op.face_centres[op.bface, 1]
     act, flips, iters = active.copy(), np.zeros(nb, np.int32), 0
@@ -306,7 +380,7 @@ def _observe(pr, eps, U, active, info):
 def compress_finite(mesh, material, strains, *, top=None, wall=None, wall_ratio=0.0,
                     belt_stiffness=0.0, a0=(0.0, 0.0, 1.0), tolerance=1e-9,
                     max_iterations=25, max_cutbacks=6, max_active_set_loops=30,
-                    max_step=None):
+                    max_step=None, tension_band=0.0):
     """Press a rigid frictionless plate on the quarter tow ``mesh`` to each of
     ``strains``, at finite strain (``meso.solve.compress``'s set-up and output).
 
@@ -316,7 +390,10 @@ def compress_finite(mesh, material, strains, *, top=None, wall=None, wall_ratio=
     (0: a fixed die; 1: biaxial compaction). ``belt_stiffness`` E_r h [Pa·m]: a coating
     belt on the outline (every boundary face off the symmetry planes). ``material``:
     a ``TransverseMaterial`` (fibre ``a0``, default along the tow, z). ``max_step``
-    [m]: see :func:`solve_finite`. A strain that
+    [m]: see :func:`solve_finite`. ``tension_band``: the width in Jt over which the
+    material's tension cut-off is blended (:func:`tension_band_pk1`; 0: none). Where a
+    plate position fails with the belt it is solved again through a continuation in
+    the belt's stiffness (``BELT_CONTINUATION``). A strain that
     does not converge after ``max_cutbacks`` halvings stops the run: ``status``
     "failed", its ``converged`` 0 and NaN forces from there on.
     Returns an ``xarray.Dataset`` on ``strain``, forces of the full tow [N/m].
@@ -324,8 +401,9 @@ def compress_finite(mesh, material, strains, *, top=None, wall=None, wall_ratio=
     t0 = time.perf_counter()
     op, faces, strains, top = press_setup(mesh, strains, top, wall)
     belt = Belt(~faces.sym_x & ~faces.sym_y, float(belt_stiffness)) if belt_stiffness else None
-    pr = _Press(op, PlaneStrain(material, tuple(a0)), faces, belt, top, wall,
-                float(wall_ratio), tolerance, max_iterations, max_active_set_loops,
+    law = PlaneStrain(material, tuple(a0), float(tension_band))
+    pr = _Press(op, law, faces, belt, top, wall, float(wall_ratio), tolerance,
+                max_iterations, max_active_set_loops,
                 None if max_step is None else float(max_step))
     steps = _FiniteSteps(pr, strains)
     report = step_through(strains, steps, max_cutbacks=max_cutbacks, growth=1.0,
@@ -364,5 +442,6 @@ def _dataset(strains, out, ints, pr, status, message, wall_time):
              "wall_ratio": pr.wall_ratio,
              "max_step": pr.max_step if pr.max_step is not None else "none",
              "belt_stiffness": pr.belt.stiffness if pr.belt is not None else 0.0,
+             "tension_band": pr.law.tension_band,
              "fibre_direction": list(pr.law.a0)}
     return strain_dataset(strains, {**out, **ints}, _META, attrs)

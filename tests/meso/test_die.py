@@ -123,3 +123,24 @@ def test_the_check_of_a_die_cube_predicts_the_plate_force_from_the_pressure_law(
     # an identified material is refused in a die (the meso model carries the law there)
     with pytest.raises(CheckError, match="needs no identified material"):
         check(law, cube, identify_material=True)
+
+
+def test_a_die_tow_at_finite_strain_with_a_laws_material_carries_the_law():
+    """``meso_for_scene(..., finite=True)`` on a die scene (a random packing's
+    rectangle) with the material of a fitted law: the finite-strain plate force is
+    the law's pressure × the die's width at every strain (no belt in a die)."""
+    from multiscale_tow.law import fit
+    from multiscale_tow.law.transverse import TransverseMaterial
+    from multiscale_tow.meso.design_points import meso_for_scene
+    from multiscale_tow.sweep import Design
+    from tests.law.test_law import synthetic_cube
+    law = fit(synthetic_cube("toll"), model="toll")
+    at = {"aspect_ratio": 4.0, "fiber_modulus": 3e11}
+    scene = Design.from_toml_text(DIE_DESIGN).base.replace({"coating.thickness": 1e-6,
+                                                             "coating.modulus": 3e9})
+    strains = np.linspace(0.0, law.validity["strain"]["max"], 6)
+    ds = meso_for_scene(scene, TransverseMaterial.from_law(law, at), strains, finite=True)
+    assert ds.attrs["status"] == "completed" and ds.attrs["belt_stiffness"] == 0.0
+    np.testing.assert_allclose(ds.width, ds.width[0], rtol=1e-12)
+    np.testing.assert_allclose(ds.force[1:], float(ds.width[0]) * law.stress(strains[1:], **at),
+                               rtol=1e-5)

@@ -207,3 +207,87 @@ def test_max_step_bounds_each_newton_update():
     assert np.abs(U).max() <= 3 * cap * (1 + 1e-12)
     U, info = solve_finite(op, PlaneStrain(MAT), bc, max_step=0.02 * L, max_iterations=60)
     assert info["converged"]
+
+
+def _band_energy(jt, slope, band):
+    """−∫₁^Jt pc dJt of the blended cut-off, integrated by hand."""
+    x = jt - 1.0
+    if x <= 0:
+        return 0.0
+    if x < band:
+        return -slope * (x * x / 2 - x ** 3 / (6 * band))
+    return -slope * (band * band / 3 + band / 2 * (x - band))
+
+
+@pytest.mark.parametrize("a0", [(0.0, 0.0, 1.0), (1.0, 0.0, 0.0)], ids=["fibre z", "fibre x"])
+def test_the_tension_band_is_the_derivative_of_its_energy(a0):
+    """The blend of the tension cut-off: P = ∂W/∂F of the hand-integrated energy, by
+    central differences, inside the band, beyond it and in compaction (zero)."""
+    from multiscale_tow.meso.finite import tension_band_pk1
+    a0 = np.array(a0)
+    slope, band = -3e4, 2e-3
+    rng = np.random.default_rng(3)
+    for stretch in (1.0005, 1.0015, 1.01, 0.99):
+        F = np.diag([stretch, 1.0, 1.0]) if a0[2] else np.diag([1.0, stretch, 1.0])
+        F = F + 1e-4 * rng.standard_normal((3, 3))
+        P = tension_band_pk1(F, np.linalg.inv(F).T, a0, slope, band)
+        h, num = 1e-8, np.zeros((3, 3))
+        for i in range(3):
+            for j in range(3):
+                d = np.zeros((3, 3))
+                d[i, j] = h
+                w = [_band_energy(np.linalg.det(G) / np.linalg.norm(G @ a0), slope, band)
+                     for G in (F + d, F - d)]
+                num[i, j] = (w[0] - w[1]) / (2 * h)
+        np.testing.assert_allclose(P, num, atol=1e-5 * abs(slope) * band + 1e-12)
+        if stretch < 1:
+            assert np.abs(P).max() == 0
+
+
+def test_the_tension_band_makes_the_tangent_continuous_at_the_initial_area():
+    """Across Jt = 1 the compaction stiffness −dpc/dJt drops to 0: with the band the
+    tangent is continuous there (a jump of the material's whole bulk stiffness
+    without), and in compaction the band changes nothing."""
+    mat = TransverseMaterial.linear(1e9, 1e6, 0.5, bulk=K, shear=MU, jt_min=0.5)
+    sharp, blended = PlaneStrain(mat), PlaneStrain(mat, tension_band=1e-3)
+    below, above = (np.array([[[d, 0.0], [0.0, 0.0]]]) for d in (-1e-9, 1e-9))
+    jump = np.abs(sharp.tangent(above)[1] - sharp.tangent(below)[1]).max()
+    assert jump == pytest.approx(K, rel=1e-3)
+    assert np.abs(blended.tangent(above)[1] - blended.tangent(below)[1]).max() < 1e-4 * K
+    comp = np.array([[[-0.05, 0.01], [0.0, -0.1]]])
+    np.testing.assert_array_equal(blended.stress(comp), sharp.stress(comp))
+    with pytest.raises(ValueError, match="tension_band"):
+        PlaneStrain(mat, tension_band=-1.0)
+
+
+def test_a_plate_position_that_fails_with_the_belt_is_solved_by_continuation(monkeypatch):
+    """Where the whole belt fails, the position is solved again through the fractions
+    of ``BELT_CONTINUATION``, each from the last state, and the answer is the solve
+    with the whole belt; a failure on the way is returned as a failure."""
+    import multiscale_tow.meso.finite as fin
+    calls = []
+
+    def once(pr, eps, U_start, active):
+        calls.append((pr.belt.stiffness, U_start.copy()))
+        if len(calls) == 1:                       # the direct solve fails
+            return None, active, 3, 1, {"converged": False}
+        return U_start + 1.0, active, 2, 1, {"converged": True, "k": pr.belt.stiffness}
+
+    monkeypatch.setattr(fin, "_at_plate_once", once)
+    pr = fin._Press(None, None, None, Belt(np.ones(2, bool), 100.0), 1.0, None, 0.0,
+                    1e-9, 25, 30)
+    U, act, iters, loops, info = fin._at_plate(pr, 0.01, np.zeros(2), np.zeros(2, bool))
+    fractions = [k / 100.0 for k, _ in calls[1:]]
+    assert fractions == pytest.approx(list(fin.BELT_CONTINUATION), rel=1e-12)
+    assert fin.BELT_CONTINUATION[-1] == 1.0 and info["k"] == 100.0
+    # each solve starts where the last ended
+    for n, (_, start) in enumerate(calls[1:]):
+        np.testing.assert_array_equal(start, np.full(2, float(n)))
+    np.testing.assert_array_equal(U, np.full(2, float(len(fin.BELT_CONTINUATION))))
+    assert iters == 3 + 2 * len(fin.BELT_CONTINUATION)
+    # a fraction that fails fails the position
+    calls.clear()
+    monkeypatch.setattr(fin, "_at_plate_once", lambda pr, e, U0, a: (
+        calls.append(1) or (None, a, 1, 1, {"converged": False})))
+    assert fin._at_plate(pr, 0.01, np.zeros(2), np.zeros(2, bool))[0] is None
+    assert len(calls) == 2
