@@ -310,8 +310,8 @@ class TransverseMaterial:
             axial_modulus = float(ef) * vf0
             notes = notes + [f"E1 = fibre modulus {float(ef):g} Pa x Vf0 {vf0:.4g}"]
         gl = ratio * secant if longitudinal_shear is None else float(longitudinal_shear)
-        mu, pc, dpc = plate_calibration(eps, p, dp, ratio)
-        notes = notes + [f"assumed: mu = {ratio:g} x {mu / ratio if ratio else 0.0:.6g} Pa "
+        mu, pc, dpc, mu_max = plate_calibration(eps, p, dp, ratio)
+        notes = notes + [f"assumed: mu = {ratio:g} x {mu_max:.6g} Pa "
                          "(constant; the largest that keeps pc >= 0), GL = "
                          f"{ratio:g} x secant at strain {emax:g}, pc(Jt) = p(1 - Jt) - "
                          "mu (1/Jt^2 - 1)/2 (plate compaction gives the law)"]
@@ -321,13 +321,13 @@ class TransverseMaterial:
 
 
 def plate_calibration(eps, p, dp, shear_ratio):
-    """``(μ, pc, dpc/dJt)`` of :meth:`TransverseMaterial.from_law` at the strains
-    ``eps`` (the first 0) of a law's pressure ``p`` and slope ``dp`` [stress]: the
-    constant shear modulus ``shear_ratio · μ_max`` and the compaction pressure at
+    """``(μ, pc, dpc/dJt, μ_max)`` of :meth:`TransverseMaterial.from_law` at the
+    strains ``eps`` (the first 0) of a law's pressure ``p`` and slope ``dp`` [stress]:
+    the constant shear modulus ``shear_ratio · μ_max`` and the compaction pressure at
     ``Jt = 1 − ε`` with which plate compaction gives ``σ33 = −p``.
 
     >>> e = np.array([0.0, 0.1, 0.2])
-    >>> mu, pc, _ = plate_calibration(e, 1e3 * e, np.full(3, 1e3), 0.5)
+    >>> mu, pc, _, _ = plate_calibration(e, 1e3 * e, np.full(3, 1e3), 0.5)
     >>> lam = 1 - e
     >>> bool(np.allclose(pc + mu * (1 / lam ** 2 - 1) / 2, 1e3 * e))   # σ33 = −p
     True
@@ -356,7 +356,7 @@ def plate_calibration(eps, p, dp, shear_ratio):
                           f"the tow compacts at strain {bad} (the law's slope is below "
                           "the distortion stiffness mu/Jt^3 there): give a smaller "
                           "--shear-ratio")
-    return mu, pc, dpc
+    return mu, pc, dpc, mu_max
 
 
 def _design_fibre_modulus(law):
