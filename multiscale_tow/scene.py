@@ -140,6 +140,7 @@ class Solver:
     descent: str = "projected"               #: minimise on an indefinite tangent: projected | projected_kept | shifted
     snap_refinement: int = 0                 #: halvings of a step that snaps through (0: off)
     snap_tolerance: float = 0.02             #: dissipated / plate work that marks a snap-through
+    release_residual: float = 1e-2           #: residual below which plates and walls let go of what they pull (0: at convergence only)
 
     def __post_init__(self):
         _check_section("solver", self)
@@ -203,6 +204,7 @@ _RANGES = {
     ("solver", "max_cutbacks"): (0, 60, True),
     ("solver", "snap_refinement"): (0, 20, True),
     ("solver", "snap_tolerance"): (0.0, 1.0, False),
+    ("solver", "release_residual"): (0.0, 1.0, True),
 }
 
 
@@ -424,7 +426,8 @@ class Scene:
 
 #: scene keys added after designs were first fingerprinted, with the value that gives
 #: the results from before them (``Scene.to_toml(identity=True)`` leaves them out there)
-LATER_KEYS = {("contact", "waviness_envelope"): 1.0, ("loading", "path"): None}
+LATER_KEYS = {("contact", "waviness_envelope"): 1.0, ("loading", "path"): None,
+              ("solver", "release_residual"): 0.0}
 _NONE = object()
 
 #: optional keys (``None``: absent) -> the value that meant "absent" in scene files

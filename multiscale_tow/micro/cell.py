@@ -51,7 +51,7 @@ class CellProblem(PlateProblem):
     load stepping use for a plate problem: no plate, wall or symmetry plane holds a
     filament; the anchor's centre moves with the box."""
 
-    def __init__(self, model: Model, margin: float = 0.3):
+    def __init__(self, model: Model, margin: float | None = None):
         super().__init__(model, margin)
         n = model.n
         self.on_top, self.on_bottom = np.zeros(n, bool), np.zeros(n, bool)

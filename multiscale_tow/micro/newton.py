@@ -70,6 +70,18 @@ stops with a message.
 The shift changes the path to the solution, never the solution: convergence is
 judged on the unshifted residual.
 
+The active set (plates and walls, ``update_constraints``) adds a filament as soon as
+it passes a plate; one that a plate pulls is released at convergence, and with
+``release_residual`` (``solver.release_residual``, default 1e-2) already once the
+residual is below that fraction of the force scale: the iteration then goes on to the
+equilibrium of the new active set instead of converging on the old one first and
+starting again. The converged state meets the same conditions either way (the release
+test at convergence still runs). Measured on the default design's die packings of
+about 250 filaments (seeds 0-2): 780 / 762 / 557 iterations against 837 / 950 / 617,
+the same forces at 5 / 10 / 20 / 30 % strain to 6 digits; at about 1,000 filaments 16-25 %
+fewer iterations, where one seed of three ends in another minimum at 30 % (+14 % force):
+the path sensitivity of such packings (``micro --sensitivity``).
+
 The factorisation of a symmetric tangent is ``K = L D Lᵀ`` without pivoting, so by
 Sylvester's law of inertia the negative entries of ``D`` count the negative
 eigenvalues of K on the free dofs; at every converged state that count is reported
@@ -114,6 +126,7 @@ class NewtonOptions:
     energy_floor: float = -np.inf  # minimise: stop ("snapped") once the energy falls below
     projected: bool = False        # minimise: step with the projected tangent where indefinite
     keep_projection: bool = False  # projected: keep it within an increment (REPROJECT_RESIDUAL)
+    release_residual: float = 0.0  # below this residual the active set also releases (0: at convergence only)
 
 
 @dataclass
@@ -216,6 +229,14 @@ class _Iteration:
         ``StepReport``, ``_AGAIN`` (released constraints changed the state), or None
         (take a step)."""
         problem, opts, u = self.problem, self.opts, self.u
+        if opts.release_residual > 0:
+            # near an equilibrium the constraints that pull are let go already: the
+            # descent then goes on from here to the equilibrium of the new active set,
+            # instead of converging on the old one first and starting again
+            early = _residual(self.g, problem.free, problem.force_floor)[0]
+            if (opts.tolerance < early <= opts.release_residual
+                    and problem.update_constraints(u, self.g, release=True)):
+                self.take(u)
         if problem.update_constraints(u, self.g, release=False):
             self.take(u)
         free = self.free = problem.free

@@ -174,6 +174,15 @@ class PlateKinematics:
         return np.where(self.on_top, -1.0, 1.0)
 
 
+#: the Verlet list's skin [contact diameters]: the list is searched again once a filament
+#: has moved half of it. Measured on the default design's die tows (wavy law, seeds 0-2,
+#: ``studies/bench_speed.py``): 0.6 instead of 0.3 builds the tangent's pattern 2.5
+#: times less often (54 against 137 times in the 837 iterations of seed 0) with the
+#: same iterations and forces; on the 12K random tow of rigid discs it changes nothing
+#: (376 against 377 iterations, the same time)
+VERLET_SKIN = 0.6
+
+
 class VerletList:
     """The interaction list of a packing: the bonded pairs plus all pairs within the
     interaction range and a skin (``skin`` [m]), searched again only when it may have
@@ -211,7 +220,7 @@ class VerletList:
 class PlateProblem(PlateKinematics):
     """Mutable solve state of one scene: plate positions, active sets, contact lists."""
 
-    def __init__(self, model: Model, margin: float = 0.3):
+    def __init__(self, model: Model, margin: float | None = None):
         super().__init__(model)
         d = model.d
         self.length = d
@@ -222,7 +231,7 @@ class PlateProblem(PlateKinematics):
         extent = float(np.abs(x).max()) + d
         self.force_floor = 1000 * np.finfo(float).eps * model.k * extent
         # the Verlet list holds every pair within the interaction range plus a skin
-        self.contacts = VerletList(model, margin * d)
+        self.contacts = VerletList(model, (VERLET_SKIN if margin is None else margin) * d)
         self.skin, self.margin = self.contacts.skin, self.contacts.margin
         self.rods = model.rods
         mu = model.scene.contact.friction

@@ -92,7 +92,8 @@ def _options(scene):
                          line_search=s.line_search, stability=s.stability, method=s.method,
                          linear_solver=s.linear_solver,
                          projected=s.descent.startswith("projected"),
-                         keep_projection=s.descent == "projected_kept")
+                         keep_projection=s.descent == "projected_kept",
+                         release_residual=s.release_residual)
 
 
 class _PlateSteps:

@@ -309,14 +309,17 @@ class UpperPattern:
         a, b = np.broadcast_to(la, (m, 16))[keep], np.broadcast_to(lb, (m, 16))[keep]
         return e, a, b, start[qk] + 2 * deg[qk // 2] + (pk % 2)
 
-    #: pairs closer than d (1 + NEAR_GAP) count as near contact: their slots are kept in
-    #: the factoriser's structure, so that a contact closing there needs no new symbolic
-    #: analysis
-    NEAR_GAP = 0.1
+    #: pairs closer than the interaction range plus NEAR_GAP d count as near contact:
+    #: their slots are kept in the factoriser's structure, so that a contact closing
+    #: there needs no new symbolic analysis (the range is d for a line contact, d plus
+    #: the waviness height for the wavy law: measured on the default design's die tows,
+    #: 64 analyses against 240 in seed 0's 780 iterations with 0.1 d beyond d)
+    NEAR_GAP = 0.2
 
     def near_slots(self, model, pairs, x, dropped=None):
         """The slots to keep in the factoriser's structure beside the nonzeros (a bool
-        mask): the pairs' (set 0) within d (1 + NEAR_GAP) at ``x``, every slot of the
+        mask): the pairs' (set 0) within ``model.interaction_range + NEAR_GAP d`` at
+        ``x``, every slot of the
         other sets (coating rods go slack and taut again, a few hundred slots), and
         ``dropped``, the nonzeros zeroed on prescribed dofs (a filament that leaves a
         plate brings them back). Measured on the 12K random tow: 39 symbolic analyses
@@ -332,7 +335,8 @@ class UpperPattern:
         if not pairs.size:
             return mask
         r = model.separation(pairs, x)
-        near = np.einsum("ij,ij->i", r, r) < (model.d * (1 + self.NEAR_GAP)) ** 2
+        near = (np.einsum("ij,ij->i", r, r)
+                < (model.interaction_range + self.NEAR_GAP * model.d) ** 2)
         mask[self.slot[:n0][near[self.first_elem]]] = True
         return mask
 

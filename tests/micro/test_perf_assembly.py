@@ -16,6 +16,7 @@ from multiscale_tow.micro.forces import KINK_BAND, linear_contact
 from multiscale_tow.micro.model import build_model
 from multiscale_tow.micro.linalg import Factoriser, inertia
 from multiscale_tow.micro.problem import PlateProblem
+from multiscale_tow.micro.sparsity import UpperPattern
 
 SMALL = {"tow.semi_axes": [0.2e-3, 0.05e-3], "loading.increments": 5}
 SCENES = {
@@ -86,18 +87,41 @@ def test_factorisers_agree_on_the_upper_tangent(name):
 
 def test_kept_symbolic_analysis_gives_the_fresh_factorisation():
     """A factoriser that keeps its analysis across matrices of one pattern (contacts
-    closing and opening, filaments joining a plate) solves as a fresh one does."""
+    closing and opening, filaments joining a plate) solves as a fresh one does, and
+    analyses again where a contact closes outside the kept structure."""
     model, prob, u = _state(SCENES["full random"], strain=0.0)
     kept = Factoriser("qdldl")
     rng = np.random.default_rng(5)
     shift = 1e-6 * prob.stiffness_scale
     analyses = []
-    for strain in (0.0, 0.02, 0.04):
-        v = u + rng.normal(scale=0.02 * model.d, size=u.shape)
+    states = [u + rng.normal(scale=0.02 * model.d, size=u.shape) for _ in range(2)]
+    # the third: two filaments of the list beyond the kept structure's reach (the
+    # interaction range plus NEAR_GAP d) pushed into contact, each moved by less than
+    # half the Verlet skin, so that the list and its pattern stay
+    x = states[1].reshape(-1, 2)
+    pairs = prob.pairs(x)
+    s0, s = (np.linalg.norm(model.separation(pairs, v.reshape(-1, 2)), axis=1)
+             for v in states)
+    reach = model.interaction_range + UpperPattern.NEAR_GAP * model.d
+    loose = prob.free.reshape(-1, 2).all(axis=1)        # on no plate
+    far = np.flatnonzero((np.minimum(s, s0) > reach * 1.01) & (s < model.d + 0.5 * prob.skin)
+                         & ~pairs.bonded & loose[pairs.i] & loose[pairs.j])
+    assert far.size
+    k = far[0]
+    i, j = pairs.i[k], pairs.j[k]
+    t = (x[j] - x[i]) / s[k]
+    closed = x.copy()
+    move = 0.5 * (s[k] - 0.98 * model.d)
+    closed[i] += move * t
+    closed[j] -= move * t
+    assert np.linalg.norm(closed[j] - closed[i]) < model.d
+    states.append(closed.ravel())
+    for strain, v in zip((0.0, 0.02, 0.02), states):
         prob.set_strain(strain)
         prob.update_constraints(v, np.zeros_like(v), release=False)
         prob.apply_prescribed(v)
         _, g, T = prob.evaluate(v, upper=True)
+        assert prob.pairs(v.reshape(-1, 2)) is pairs
         a, na = kept(T, shift)
         analyses.append(kept.analyses)
         b, nb = Factoriser("qdldl")(T, shift)
@@ -105,10 +129,8 @@ def test_kept_symbolic_analysis_gives_the_fresh_factorisation():
         np.testing.assert_allclose(a.solve(g), b.solve(g), rtol=1e-7,
                                    atol=1e-9 * np.abs(b.solve(g)).max())
     # one analysis for the first matrix, kept for the second (its nonzeros within the
-    # kept structure), one more at 4 %, where a contact closes outside it (these
-    # perturbations, seed 5: counted once by hand with a print per matrix)
+    # kept structure), one more for the contact closed outside it
     assert analyses == [1, 1, 2]
-
 
 
 def test_kept_structure_survives_a_filament_leaving_the_plate():

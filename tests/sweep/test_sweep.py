@@ -337,7 +337,8 @@ def test_a_changed_csv_or_version_under_existing_parts_is_refused_unless_forced(
 
 def test_a_key_added_later_keeps_the_fingerprint_at_its_old_value(monkeypatch):
     """contact.waviness_envelope came after designs were first fingerprinted: at 1 (the
-    results from before it) a design's fingerprint is the one it had then, so a sweep
+    results from before it; solver.release_residual at 0 likewise) a design's
+    fingerprint is the one it had then, so a sweep
     made before it resumes; another value is another design. The absent
     fiber.transverse_modulus / transverse_poisson_ratio hash as the 0 / -1 that scene
     texts held for them before they could be left out.
@@ -354,7 +355,12 @@ def test_a_key_added_later_keeps_the_fingerprint_at_its_old_value(monkeypatch):
     assert "waviness_envelope = 1.0" in text
     assert "transverse_modulus" not in text and "transverse_poisson_ratio" not in text
     monkeypatch.setattr(multiscale_tow._version, "__version__", "0.1.0")
-    assert wavy.fingerprint == "bc477eba57000186"
+    # solver.release_residual came later too: 0 is the solver of 0.1.0, the default
+    # (1e-2) is another path, so another design
+    before = dataclasses.replace(wavy, base=wavy.base.replace({"solver.release_residual": 0.0}))
+    assert before.fingerprint == "bc477eba57000186"
+    assert wavy.fingerprint != before.fingerprint
+    wavy = before
     wider = dataclasses.replace(wavy, base=wavy.base.replace(
         {"contact.waviness_envelope": 1.03}))
     assert wider.fingerprint != wavy.fingerprint
