@@ -25,7 +25,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["KERNELS", "compiled", "wavy_terms"]
+__all__ = ["KERNELS", "compiled", "matvec", "wavy_terms"]
 
 
 def _choose():
@@ -140,6 +140,68 @@ def _wavy_loop(s, g0, k_sep, d, w, c_bend, g_c, k, xi, wt, energy, a1, b1, full,
         phi[n] = e
 
 
+def _frozen(given):
+    """Both arrays read-only (a model's kept rest gaps and fuzz stiffnesses): the same
+    objects then hold the same values."""
+    return all(isinstance(v, np.ndarray) and not v.flags.writeable for v in given)
+
+
+def _same_rest(rest, given, g0, k_sep):
+    """The kept rest state is that of ``g0`` and ``k_sep``: the same read-only arrays
+    as last time (known without reading them), or equal values."""
+    if rest is None:
+        return False
+    kept = rest[5]
+    if kept is not None and kept[0] is given[0] and kept[1] is given[1]:
+        return True
+    return bool(np.array_equal(rest[0], g0) and np.array_equal(rest[1], k_sep))
+
+
+def _plain(v, shape):
+    """``v`` is already what the loop takes: a contiguous float array of ``shape``."""
+    return (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.shape == shape
+            and v.flags.c_contiguous)
+
+
+def _csr_matvec(indptr, indices, data, x, out):
+    """``out = A x`` of a CSR matrix, row by row in the order of its entries (scipy's
+    ``csr_matvec``: the same sums, so the same numbers)."""
+    for r in range(out.shape[0]):
+        acc = 0.0
+        for k in range(indptr[r], indptr[r + 1]):
+            acc += data[k] * x[indices[k]]
+        out[r] = acc
+
+
+def matvec(A, x):
+    """``A @ x`` of a CSR or CSC matrix ``A`` and a vector; by the compiled loop once the
+    kernels are compiled (a wavy scene's first evaluation compiles them), else by scipy.
+    A scipy product costs some 0.1 ms of checks before its arithmetic, more than the
+    arithmetic of a tow's tangent."""
+    if not _COMPILED:
+        return A @ x
+    x = np.ascontiguousarray(x, dtype=float)
+    if A.format == "csr":
+        out = np.empty(A.shape[0])
+        _csr_matvec(A.indptr, A.indices, A.data, x, out)
+        return out
+    if A.format == "csc":
+        # (A x of a CSC matrix is the product of its transpose's CSR arrays, column by
+        # column: scipy's csc_matvec adds each column's entries to the rows in turn)
+        out = np.zeros(A.shape[0])
+        _csc_matvec(A.indptr, A.indices, A.data, x, out)
+        return out
+    return A @ x
+
+
+def _csc_matvec(indptr, indices, data, x, out):
+    """``out += A x`` of a CSC matrix, column by column (scipy's ``csc_matvec``)."""
+    for c in range(indptr.shape[0] - 1):
+        xc = x[c]
+        for k in range(indptr[c], indptr[c + 1]):
+            out[indices[k]] += data[k] * xc
+
+
 def compiled():
     """Whether the compiled kernels are in use (they are compiled on first use)."""
     return _COMPILED
@@ -148,10 +210,12 @@ def compiled():
 def _compile():
     """Replace the loops above by their compiled versions (once; the helpers first,
     so that the loops calling them compile against the compiled ones)."""
-    global _COMPILED, _primitive, _band, _wavy_rest, _wavy_loop
+    global _COMPILED, _primitive, _band, _wavy_rest, _wavy_loop, _csr_matvec, _csc_matvec
     if _COMPILED:
         return
     import numba
+    _csr_matvec = numba.njit(cache=True)(_csr_matvec)
+    _csc_matvec = numba.njit(cache=True)(_csc_matvec)
     _primitive = numba.njit(cache=True, inline="always")(_primitive)
     _band = numba.njit(cache=True)(_band)
     _wavy_rest = numba.njit(cache=True)(_wavy_rest)
@@ -166,18 +230,23 @@ def wavy_terms(law, s, g0, k_sep, energy=True):
     of the energy is kept for the last ``g0`` and ``k_sep`` asked for."""
     _compile()
     s = np.ascontiguousarray(s, dtype=float)
-    g0, k_sep = (np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), s.shape))
+    given = (g0, k_sep)
+    g0, k_sep = (v if _plain(v, s.shape) else
+                 np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), s.shape))
                  for v in (g0, k_sep))
     phi = np.empty_like(s)
     dphi = np.empty_like(s)
     ddphi = np.empty_like(s)
     xi, wt = law.gauss
     rest = law.__dict__.get("_kernel_rest")
-    if energy and (rest is None or not (np.array_equal(rest[0], g0)
-                                        and np.array_equal(rest[1], k_sep))):
+    if energy and not _same_rest(rest, given, g0, k_sep):
         a1, b1, full = np.empty_like(s), np.empty_like(s), np.empty_like(s)
         _wavy_rest(g0, k_sep, law.w, law.c_bend, law.g_c, xi, wt, a1, b1, full)
-        rest = law._kernel_rest = (g0.copy(), k_sep.copy(), a1, b1, full)
+        rest = (g0.copy(), k_sep.copy(), a1, b1, full, None)
+    if energy and rest[5] is None and _frozen(given):
+        rest = rest[:5] + (given,)
+    if energy:
+        law._kernel_rest = rest
     if not energy:
         rest = (None, None, phi, phi, phi)       # not read without the energy
     _wavy_loop(s, g0, k_sep, law.d, law.w, law.c_bend, law.g_c, law.k, xi, wt,

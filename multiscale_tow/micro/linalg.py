@@ -32,6 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from .kernels import matvec
+
 __all__ = ["Factoriser", "inertia"]
 
 
@@ -234,7 +236,7 @@ class _Curvature:
             self._upper = (p, sp.csc_matrix((T.data, p.row, p.indptr), shape=T.shape))
         U = self._upper[1]
         U.data = T.data
-        return U @ v
+        return matvec(U, v)
 
     def _quadratic(self, T, v, shift, Uv=None):
         """vᵀ (K + shift I) v of an upper tangent (``Uv``: ``U v`` if known)."""
@@ -280,7 +282,7 @@ class _Curvature:
             U = self._upper[1]
             d = K.data[K.pattern.diag_slot]
             for _ in range(CURVATURE_TRIES - 1):
-                Kv = Uv + U.T @ v - (d - shift) * v
+                Kv = Uv + matvec(U.T, v) - (d - shift) * v
                 w = v - lu.solve(Kv)
                 norm = np.sqrt(_dot(w, w))
                 if not np.isfinite(norm) or norm == 0:

@@ -193,11 +193,14 @@ class Model:
         if cache is None or cache[0] is not pairs.i:
             r0 = self.reference_separation(pairs)
             g0 = self.wavy.rest_gap(np.sqrt(np.einsum("ij,ij->i", r0, r0)))
-            self._rest_cache = cache = (pairs.i, g0)
-        # fuzz spring of a reference pair: a fraction (separation_stiffness_ratio) of its
-        # own bending stiffness at rest, as the paper's k_sep = 0.1 k of the contact
-        k_sep = np.where(pairs.bonded, self.k_sep * self.wavy.bending(cache[1]), 0.0)
-        return self.wavy(s, cache[1], k_sep, energy=energy)
+            # fuzz spring of a reference pair: a fraction (separation_stiffness_ratio)
+            # of its own bending stiffness at rest, as the paper's k_sep = 0.1 k of the
+            # contact (kept with the rest gaps: both are the list's, not the state's)
+            k_sep = np.where(pairs.bonded, self.k_sep * self.wavy.bending(g0), 0.0)
+            g0.setflags(write=False)       # (read-only: the kernel knows them by identity)
+            k_sep.setflags(write=False)
+            self._rest_cache = cache = (pairs.i, g0, k_sep)
+        return self.wavy(s, cache[1], cache[2], energy=energy)
 
     def in_contact(self, s, dphi, beyond_round_off=False):
         """Which pairs touch: for the wavy law the pairs it pushes (the fibres bear at

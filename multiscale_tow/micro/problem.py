@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .friction import FrictionState, PlateFriction
+from .kernels import matvec
 from .model import Model, Pairs
 from .sparsity import Pattern, UpperPattern
 
@@ -400,8 +401,8 @@ class PlateProblem(PlateKinematics):
         pattern = self._sym_pattern
         if not sets:
             return np.zeros(2 * self.model.n)
-        return pattern.gather @ np.concatenate(
-            [f.ravel() for f in pattern.merged([f for _, f, _ in sets])])
+        return matvec(pattern.gather, np.concatenate(
+            [f.ravel() for f in pattern.merged([f for _, f, _ in sets])]))
 
     def gradient(self, u, plate=True):
         x = u.reshape(-1, 2)

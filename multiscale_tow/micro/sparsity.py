@@ -13,6 +13,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from .kernels import matvec
+
 __all__ = ["Pattern", "UpperPattern", "UpperTangent"]
 
 
@@ -343,7 +345,7 @@ class UpperPattern:
     def tangent(self, k3s, free, scale):
         """The constrained tangent's upper triangle from each set's (kxx, kxy, kyy)."""
         if k3s:
-            data = self.scatter @ np.concatenate([c for k in self.merged(k3s) for c in k])
+            data = matvec(self.scatter, np.concatenate([c for k in self.merged(k3s) for c in k]))
         else:
             data = np.zeros(self.nnz)
         if self._free is None or not np.array_equal(self._free, free):

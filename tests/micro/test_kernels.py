@@ -62,6 +62,45 @@ def test_the_kept_rest_state_follows_a_new_pair_list():
     assert np.max(np.abs(got - want)) <= 1e-13 * np.max(np.abs(want))
 
 
+@needs_numba
+def test_the_rest_state_is_known_by_identity_only_for_read_only_arrays():
+    """A model's kept rest gaps are read-only, and the kernel knows them by identity;
+    an array the caller may write is compared by value, so a change in place between
+    two calls is seen."""
+    s, g0, k_sep = _pairs(n=300, seed=4)
+    want = LAW._numpy_terms(s, g0, k_sep)[0]
+    LAW(s, g0, k_sep)
+    g0 *= 0.5                                      # the same object, other values
+    got = LAW(s, g0, k_sep)[0]
+    want = LAW._numpy_terms(s, g0, k_sep)[0]
+    assert np.max(np.abs(got - want)) <= 1e-13 * np.max(np.abs(want))
+    frozen = [v.copy() for v in (g0, k_sep)]
+    for v in frozen:
+        v.setflags(write=False)
+    first = LAW(s, *frozen)[0]
+    assert LAW._kernel_rest[5][0] is frozen[0]     # kept by identity
+    np.testing.assert_array_equal(LAW(s, *frozen)[0], first)
+    np.testing.assert_array_equal(first, got)
+
+
+@needs_numba
+@pytest.mark.parametrize("fmt", ["csr", "csc"])
+def test_the_compiled_product_is_scipys_to_the_bit(fmt):
+    """The compiled sparse product sums each row in scipy's order: the same numbers,
+    not only to round-off (the solver's paths stay those of scipy's products)."""
+    import scipy.sparse as sp
+    LAW(*_pairs(n=10))                             # compiles the kernels
+    assert kernels.compiled()
+    rng = np.random.default_rng(7)
+    for seed in range(10):
+        A = sp.random(300, 200, density=0.05, random_state=seed, format=fmt)
+        A.data *= rng.normal(size=A.data.size) * 1e9
+        x = rng.normal(size=200) * 1e-6
+        np.testing.assert_array_equal(kernels.matvec(A, x), A @ x)
+        y = rng.normal(size=300)
+        np.testing.assert_array_equal(kernels.matvec(A.T, y), A.T @ y)
+
+
 def test_the_energy_is_the_primitive_of_the_force():
     """Independent of either path: dφ/ds by central differences is φ'."""
     s, g0, k_sep = _pairs(n=200, seed=3)
