@@ -176,8 +176,8 @@ class PlateKinematics:
 
 
 #: the Verlet list's skin [contact diameters]: the list is searched again once a filament
-#: has moved half of it. Measured on the default design's die tows (wavy law, seeds 0-2,
-#: ``studies/bench_speed.py``): 0.6 instead of 0.3 builds the tangent's pattern 2.5
+#: has moved half of it. Measured on the default design's base scene (wavy law, in a
+#: die, seeds 0-2; docs/benchmarks.md): 0.6 instead of 0.3 builds the tangent's pattern 2.5
 #: times less often (54 against 137 times in the 837 iterations of seed 0) with the
 #: same iterations and forces; on the 12K random tow of rigid discs it changes nothing
 #: (376 against 377 iterations, the same time)
