@@ -186,8 +186,6 @@ def matvec(A, x):
         _csr_matvec(A.indptr, A.indices, A.data, x, out)
         return out
     if A.format == "csc":
-        # (A x of a CSC matrix is the product of its transpose's CSR arrays, column by
-        # column: scipy's csc_matvec adds each column's entries to the rows in turn)
         out = np.zeros(A.shape[0])
         _csc_matvec(A.indptr, A.indices, A.data, x, out)
         return out
@@ -243,11 +241,11 @@ def wavy_terms(law, s, g0, k_sep, energy=True):
         a1, b1, full = np.empty_like(s), np.empty_like(s), np.empty_like(s)
         _wavy_rest(g0, k_sep, law.w, law.c_bend, law.g_c, xi, wt, a1, b1, full)
         rest = (g0.copy(), k_sep.copy(), a1, b1, full, None)
-    if energy and rest[5] is None and _frozen(given):
-        rest = rest[:5] + (given,)
     if energy:
+        if rest[5] is None and _frozen(given):
+            rest = rest[:5] + (given,)
         law._kernel_rest = rest
-    if not energy:
+    else:
         rest = (None, None, phi, phi, phi)       # not read without the energy
     _wavy_loop(s, g0, k_sep, law.d, law.w, law.c_bend, law.g_c, law.k, xi, wt,
                bool(energy), rest[2], rest[3], rest[4], phi, dphi, ddphi)
