@@ -79,7 +79,7 @@ starting again. The converged state meets the same conditions either way (the re
 test at convergence still runs). Measured on the default design's die packings of
 about 250 filaments (seeds 0-2): 780 / 762 / 557 iterations against 837 / 950 / 617,
 the same forces at 5 / 10 / 20 / 30 % strain to 6 digits; at about 1,000 filaments 16-25 %
-fewer iterations, where one seed of three ends in another minimum at 30 % (+14 % force):
+fewer iterations, where two seeds of three end in other minima at 30 % (+14 % and −5 % force):
 the path sensitivity of such packings (``micro --sensitivity``).
 
 The factorisation of a symmetric tangent is ``K = L D Lᵀ`` without pivoting, so by

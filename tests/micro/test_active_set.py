@@ -20,7 +20,8 @@ def test_releasing_near_the_equilibrium_reaches_it_in_fewer_iterations():
     force scale (the default), instead of only at convergence, ends at the same
     equilibria on this packing with fewer Newton iterations. (Measured on 8 such
     packings, 104-156 filaments, seeds 0-3: fewer iterations on every one, the same
-    forces to 1e-5 of the peak on 7; one ended in another minimum.)"""
+    forces to 1e-5 of the peak on 6 and to 4e-5 on one; one ended in another
+    minimum.)"""
     late = solve(_die_tow(**{"solver.release_residual": 0.0}), progress=False)
     early = solve(_die_tow(), progress=False)
     assert late.attrs["status"] == early.attrs["status"] == "completed"
