@@ -173,6 +173,14 @@ def _csr_matvec(indptr, indices, data, x, out):
         out[r] = acc
 
 
+def _csc_matvec(indptr, indices, data, x, out):
+    """``out += A x`` of a CSC matrix, column by column (scipy's ``csc_matvec``)."""
+    for c in range(indptr.shape[0] - 1):
+        xc = x[c]
+        for k in range(indptr[c], indptr[c + 1]):
+            out[indices[k]] += data[k] * xc
+
+
 def matvec(A, x):
     """``A @ x`` of a CSR or CSC matrix ``A`` and a vector; by the compiled loop once the
     kernels are compiled (a wavy scene's first evaluation compiles them), else by scipy.
@@ -190,14 +198,6 @@ def matvec(A, x):
         _csc_matvec(A.indptr, A.indices, A.data, x, out)
         return out
     return A @ x
-
-
-def _csc_matvec(indptr, indices, data, x, out):
-    """``out += A x`` of a CSC matrix, column by column (scipy's ``csc_matvec``)."""
-    for c in range(indptr.shape[0] - 1):
-        xc = x[c]
-        for k in range(indptr[c], indptr[c + 1]):
-            out[indices[k]] += data[k] * xc
 
 
 def compiled():

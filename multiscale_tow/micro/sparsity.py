@@ -321,10 +321,9 @@ class UpperPattern:
     def near_slots(self, model, pairs, x, dropped=None):
         """The slots to keep in the factoriser's structure beside the nonzeros (a bool
         mask): the pairs' (set 0) within ``model.interaction_range + NEAR_GAP d`` at
-        ``x``, every slot of the
-        other sets (coating rods go slack and taut again, a few hundred slots), and
-        ``dropped``, the nonzeros zeroed on prescribed dofs (a filament that leaves a
-        plate brings them back). Measured on the 12K random tow: 39 symbolic analyses
+        ``x``, every slot of the other sets (coating rods go slack and taut again, a few
+        hundred slots), and ``dropped``, the nonzeros zeroed on prescribed dofs (a
+        filament that leaves a plate brings them back). Measured on the 12K random tow: 39 symbolic analyses
         with the near pairs alone, 16 of them for new pair lists."""
         mask = np.zeros(self.nnz, bool)
         if not self.sizes:
