@@ -329,12 +329,14 @@ def _add_fit(sub):
                    choices=["power", "exponential", "toll", "spline", "monotone_spline"],
                    help="fit this model only (default: the best by CV error)")
     p.add_argument("--target", default="pressure",
-                   choices=["pressure", "stress", "core", "cell_shear"],
+                   choices=["pressure", "stress", "core", "cell_shear", "cell_pure_shear"],
                    help="pressure = plate force / initial width (default); stress = "
                         "Love-Weber -stress_yy of the tow; core = Love-Weber -stress_yy "
                         "of the central strip (a material law: what `check` needs; of a "
                         "periodic cell, its box); cell_shear = the transverse shear "
-                        "modulus of a periodic cell in uniaxial strain")
+                        "modulus of a periodic cell in uniaxial strain; "
+                        "cell_pure_shear = the deviator sxx - syy of a periodic cell in "
+                        "pure shear")
     p.add_argument("--exclude-unstable", action="store_true",
                    help="leave out points whose tangent was indefinite")
     p.add_argument("--include-irreproducible", action="store_true",

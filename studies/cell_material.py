@@ -8,17 +8,22 @@ default design's dry wavy-fibre physics in a square periodic box of about
   (Jt = (1 − ε_b)²);
 * ``uniaxial`` (to ``--strain``): the law of target ``cell_shear`` is μ against ε_u
   (Jt = 1 − ε_u);
-* ``shear`` (pure shear at constant area, to ``--strain``): fitted by nothing.
+* ``shear`` (pure shear at constant area, to ``--strain``): the law of target
+  ``cell_pure_shear`` is its deviator σxx − σyy, from which μ(1) and the shear
+  stiffening ν are identified.
 
-At each design point held out of both fits the material is built
-(``TransverseMaterial.from_cells``) and compared (``law.cell_material.check_cells``)
-with the cells' replicate means: the uniaxial cell's mean pressure −(σxx + σyy)/2
-(predicted pc − μ'β, not fitted), its deviator σxx − σyy (the fitted quantity, at a
-point not fitted) and the shear path's mean pressure and deviator. Tables: the two
-laws, the material's tables, the errors by strain, the tangent's smallest eigenvalue
-by path. The material is written as an Abaqus/Explicit deck (``write_vumat``).
+At each design point held out of all three fits the material is built
+(``TransverseMaterial.from_cells`` with ``pure_shear_law``) and compared
+(``law.cell_material.check_cells``) with the cells' replicate means: the mean pressures
+−(σxx + σyy)/2 of the uniaxial and the pure-shear cells (predicted, pc − μ'β, not
+fitted) and their deviators σxx − σyy (the fitted quantities, at points not fitted).
+The same tables follow for the two-law form (μ from the uniaxial cell alone, μ(1) = 0,
+ν = 0), for comparison. Tables: the laws, the material's tables, the errors by strain,
+the tangent's smallest eigenvalue by path. The material is written as an
+Abaqus/Explicit deck (``write_vumat``).
 
     python studies/cell_material.py [--filaments 250] [--replicates 3] [--out DIR]
+                                    [--shear-degree 2]
 """
 from __future__ import annotations
 
@@ -163,6 +168,9 @@ def main(argv=None):
     ap.add_argument("--biaxial-increments", type=int, default=15)
     ap.add_argument("--moduli", type=float, nargs="+", default=[200e9, 233.3e9, 266.7e9, 300e9])
     ap.add_argument("--fractions", type=float, nargs="+", default=[0.45, 0.5, 0.55])
+    ap.add_argument("--shear-degree", type=int, default=None,
+                    help="degree of mu(Jt) - mu(1) in 1 - Jt (default: "
+                         "law.cell_material.SHEAR_DEGREE)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="cell_material_out")
     args = ap.parse_args(argv)
@@ -180,42 +188,56 @@ def main(argv=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         laws = {"pc (biaxial)": fit(cubes["biaxial"], target="core"),
-                "mu (uniaxial)": fit(cubes["uniaxial"], target="cell_shear")}
-    comp, shear = laws["pc (biaxial)"], laws["mu (uniaxial)"]
-    held = [at for at in comp.held_out if at in shear.held_out]
+                "mu (uniaxial)": fit(cubes["uniaxial"], target="cell_shear"),
+                "deviator (pure shear)": fit(cubes["shear"], target="cell_pure_shear")}
+    comp, shear, pure = (laws[k] for k in ("pc (biaxial)", "mu (uniaxial)",
+                                           "deviator (pure shear)"))
+    held = [at for at in comp.held_out if at in shear.held_out and at in pure.held_out]
     print("\n## The laws\n\n" + law_table(laws))
-    print(f"\nheld out of both fits: {held}")
+    print(f"\nheld out of every fit: {held}")
     if not held:
-        raise SystemExit("no design point is held out of both fits: a larger grid is needed")
+        raise SystemExit("no design point is held out of every fit: a larger grid is needed")
     materials = {}
 
-    def material(at):
-        key = tuple(sorted(at.items()))
-        if key not in materials:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                materials[key] = TransverseMaterial.from_cells(comp, shear, at,
-                                                               extrapolate=True)
-        return materials[key]
+    def maker(form):
+        def material(at):
+            key = (form,) + tuple(sorted(at.items()))
+            if key not in materials:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    materials[key] = TransverseMaterial.from_cells(
+                        comp, shear, at, extrapolate=True,
+                        pure_shear_law=pure if form == "three" else None,
+                        shear_degree=args.shear_degree)
+            return materials[key]
+        return material
+    material = maker("three")
     m0 = material(held[0])
-    print(f"\n## The material at {held[0]}\n\n" + material_table(m0))
+    print(f"\n## The material at {held[0]}\n\n" + material_table(m0)
+          + f"\n\nshear stiffening nu = {m0.shear_stiffening / 1e3:.4g} kPa")
     print("\n" + "\n".join(f"- {n}" for n in m0.notes))
     strains = [e for e in (0.05, 0.10, 0.15, 0.20, 0.25) if e <= args.strain + 1e-12]
-    for path, title in (("uniaxial", "uniaxial cell (mean pressure not fitted; deviator "
-                                     "fitted at other points)"),
-                        ("shear", "pure-shear cell (nothing fitted)")):
-        check = check_cells(material, cubes[path])
-        check.to_netcdf(out / f"check_{path}.nc")
-        print(f"\n## {title}, at the held-out points\n\n"
-              + check_table(check, held, strains,
-                            pc_alone=material if path == "uniaxial" else None))
-    for at in held:
-        print(f"\n## Tangent of the material at {at} (symmetric part), by path\n\n"
-              + tangent_table(tangent_eigenvalues(material(at))))
+    for form, title_form in (("three", ""), ("two", " (the two-law form: mu(1) = 0, nu = 0)")):
+        mat = maker(form)
+        for path, title in (("uniaxial", "uniaxial cell (mean pressure not fitted; deviator "
+                                         "fitted at other points)"),
+                            ("shear", "pure-shear cell (mean pressure not fitted; deviator "
+                                      + ("fitted at other points)" if form == "three"
+                                         else "not fitted)"))):
+            check = check_cells(mat, cubes[path])
+            if form == "three":
+                check.to_netcdf(out / f"check_{path}.nc")
+            print(f"\n## {title}, at the held-out points{title_form}\n\n"
+                  + check_table(check, held, strains,
+                                pc_alone=mat if path == "uniaxial" else None))
+        for at in held:
+            print(f"\n## Tangent of the material at {at} (symmetric part), by path"
+                  f"{title_form}\n\n" + tangent_table(tangent_eigenvalues(mat(at))))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         mat_mm = TransverseMaterial.from_cells(comp, shear, held[0], units="mm-s-tonne",
-                                               extrapolate=True)
+                                               extrapolate=True, pure_shear_law=pure,
+                                               shear_degree=args.shear_degree)
         deck = write_vumat(comp, out / "tow_cells.inp", held[0], material=mat_mm)
     print(f"\nwrote {', '.join(str(p) for p in deck)}; total {time.perf_counter() - t0:.0f} s")
 

@@ -104,9 +104,12 @@ C    P(5 .. 4+K)       knots Jt_k, descending from 1,
 C    P(5+K .. 4+2K)    pc at the knots (compaction pressure),
 C    P(5+2K .. 4+3K)   dpc/dJt at the knots,
 C    P(5+3K .. 4+4K)   mu at the knots (transverse shear modulus),
-C    P(5+4K .. 4+5K)   dmu/dJt at the knots.
+C    P(5+4K .. 4+5K)   dmu/dJt at the knots,
+C    P(5+5K)           nu, the shear stiffening (optional: NP may
+C                      be 5 + 5K; 0 where absent).
 C  Energy per unit reference volume (fibre a0 = local direction 1):
-C    W = E1/8 (I4-1)**2 + Wc(Jt) + mu(Jt) (x-1) + GL/2 (I5/I4**2-1)
+C    W = E1/8 (I4-1)**2 + Wc(Jt) + mu(Jt) (x-1) + nu/2 (x-1)**2
+C      + GL/2 (I5/I4**2-1)
 C    Jt = J/sqrt(I4), x = (I1 I4 - I5)/(2 sqrt(I3 I4)), Wc' = -pc,
 C    pc = 0 and mu = mu(1) for Jt > 1. Kirchhoff stress
 C    TAU = 2 (W1 b + W3 I3 1 + W4 a(x)a + W5 (a(x)ba + ba(x)a)),
@@ -120,7 +123,11 @@ C ======================================================================
       IERR = 1
       IF (NP .LT. 14) RETURN
       K = NINT(P(4))
-      IF (K .LT. 2 .OR. NP .NE. 4 + 5 * K) RETURN
+      IF (K .LT. 2) RETURN
+      IF (NP .NE. 4 + 5 * K .AND. NP .NE. 5 + 5 * K) RETURN
+      IF (NP .EQ. 5 + 5 * K) THEN
+         IF (.NOT. (P(NP) .GE. 0.0D0)) RETURN
+      END IF
       IF (P(5) .NE. 1.0D0) RETURN
       DO J = 1, K - 1
          IF (P(5 + J) .GE. P(4 + J)) RETURN
@@ -165,13 +172,15 @@ C  TFSTAU: Kirchhoff stress TAU and energy W at (complex) F
       SUBROUTINE TFSTAU(P, NP, F, TAU, W)
       IMPLICIT NONE
       INTEGER NP, K, I, J, M
-      DOUBLE PRECISION P(NP), E1, GL
+      DOUBLE PRECISION P(NP), E1, GL, XNU
       COMPLEX*16 F(3,3), TAU(3,3), W, B(3,3), C(3,3), A(3), BA(3)
       COMPLEX*16 XI1, XI3, XI4, XI5, XJ, XJT, R, X, S
       COMPLEX*16 PC, DPC, WC, XMU, DMU, DUM, WJ, W1, W3, W4, W5
       E1 = P(1)
       GL = P(2)
       K = NINT(P(4))
+      XNU = 0.0D0
+      IF (NP .EQ. 5 + 5 * K) XNU = P(NP)
       DO I = 1, 3
          DO J = 1, 3
             C(I, J) = (0.0D0, 0.0D0)
@@ -211,8 +220,10 @@ C  TFSTAU: Kirchhoff stress TAU and energy W at (complex) F
          DMU = (0.0D0, 0.0D0)
       END IF
       W = E1 / 8.0D0 * (XI4 - 1.0D0)**2 + WC + XMU * (X - 1.0D0)
-     1  + GL / 2.0D0 * S
+     1  + XNU / 2.0D0 * (X - 1.0D0)**2 + GL / 2.0D0 * S
       WJ = -PC + DMU * (X - 1.0D0)
+C     dW/dx: the shear modulus at this distortion
+      XMU = XMU + XNU * (X - 1.0D0)
       W1 = XMU * XI4 / (2.0D0 * R)
       W3 = WJ * XJT / (2.0D0 * XI3) - XMU * X / (2.0D0 * XI3)
       W4 = E1 / 4.0D0 * (XI4 - 1.0D0) - WJ * XJT / (2.0D0 * XI4)

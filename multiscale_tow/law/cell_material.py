@@ -11,12 +11,18 @@ and no assumed shear ratio:
   σ_xx − σ_yy = μ(Jt) (1/Jt² − 1): a law of target ``"cell_shear"`` fitted to it is μ
   against ε_u (:func:`~multiscale_tow.law.data.cell_shear_modulus`).
 
-:func:`material_from_cells` builds the Hermite tables from the two laws;
+A third, the **pure-shear** cell (F = diag(1, 1/(1 − ε), 1 − ε), Jt = 1), carries the
+deviator σ_xx − σ_yy = 2 (μ(1) + ν β) sinh γ (γ = 2 ln(1/(1 − ε)), β = cosh γ − 1): a law
+of target ``"cell_pure_shear"`` fitted to it gives μ(1) and the shear stiffening ν
+(:func:`shear_from_cells`). Without it, μ(1) = 0 (the uniaxial law's p(0) = 0) and
+ν = 0, and the material carries no shear at constant area.
+
+:func:`material_from_cells` builds the Hermite tables from the laws;
 :func:`check_cells` compares what the material predicts on a cell path with the cells'
-replicate means: on the uniaxial path the mean stress (σ_xx + σ_yy)/2 = −pc + μ' β is
-not fitted (the biaxial pc and the uniaxial μ predict it), on the pure-shear path
-(Jt = 1) nothing is. :func:`tangent_eigenvalues` is the stability check of the
-material's Jaumann tangent along the three paths.
+replicate means: the mean stress (σ_xx + σ_yy)/2 = −pc + μ' β of the uniaxial and
+pure-shear cells is fitted by no law (pc, μ and ν predict it).
+:func:`tangent_eigenvalues` is the stability check of the material's Jaumann tangent
+along the three paths.
 
 The cell's axes (x, y) are the material's transverse axes (2, 3); the fibres lie along
 the material's 1, out of the cell's plane. Stresses are Cauchy stresses, tension
@@ -33,12 +39,19 @@ from ..micro.cell import PATHS, cell_stretch
 from .data import cell_loading, stack_points
 from .law import LawError
 
-__all__ = ["material_from_cells", "check_cells", "tangent_eigenvalues", "cell_gradient",
-           "RELATIVE_FLOOR"]
+__all__ = ["material_from_cells", "shear_from_cells", "check_cells",
+           "tangent_eigenvalues", "cell_gradient", "RELATIVE_FLOOR", "SHEAR_DEGREE"]
 
 #: a relative error is not reported where the micro stress is below this fraction of
 #: its curve's largest magnitude (the error of a near-zero stress is no measure)
 RELATIVE_FLOOR = 1e-3
+#: the degree of μ(Jt) − μ(1) in 1 − Jt fitted to the uniaxial cell's secant modulus
+#: (``shear_from_cells``). Measured at the two held-out points of
+#: ``studies/cell_material.py`` (docs/cell.md): with degree 2 the tangent is positive
+#: definite on all three paths and the pure-shear cells' mean pressure (−μ'(1) β, not
+#: fitted) is 0.3-0.7 times the micro's at the dense point; with degree 3 it is 4.5-11
+#: times, and the tangent is indefinite on the pure-shear path from 2-3 % strain
+SHEAR_DEGREE = 2
 #: a law's tangent at strain 0 above this many times the chord of the first knot
 #: interval is taken as unbounded (a power law with n < 1), and the chord used instead
 CHORD_LIMIT = 10.0
@@ -100,7 +113,7 @@ def _unmeasured(law, at, vf0, emax, secant, axial_modulus, longitudinal_shear):
 
 def material_from_cells(compaction_law, shear_law, at, units="SI", axial_modulus=None,
                         longitudinal_shear=None, points=33, extrapolate=False,
-                        defaults=None):
+                        defaults=None, pure_shear_law=None, shear_degree=SHEAR_DEGREE):
     """The :class:`~multiscale_tow.law.transverse.TransverseMaterial` of two cell laws
     at the design point ``at`` (``TransverseMaterial.from_cells``).
 
@@ -122,12 +135,21 @@ def material_from_cells(compaction_law, shear_law, at, units="SI", axial_modulus
     the compaction law's secant at its largest strain (``from_law``'s rule, the meso
     model's shear ratio), unless ``longitudinal_shear`` [Pa] is given. Both are in the
     material's ``notes``; its ``provenance`` names the two laws, their CV errors and
-    cubes. Stresses in ``units`` (``law.export.UNITS``)."""
+    cubes. Stresses in ``units`` (``law.export.UNITS``).
+
+    With ``pure_shear_law`` (target ``"cell_pure_shear"``, fitted to a pure-shear cell
+    cube) the shear part is identified from both shear tests instead
+    (:func:`shear_from_cells`): μ(1) and the shear stiffening ν from the pure-shear
+    cell, then μ(Jt) = μ(1) + a polynomial of degree ``shear_degree`` in 1 − Jt from
+    the uniaxial cell (its secant modulus less ν β); μ(1) > 0 and ν ≥ 0 then make the
+    material carry shear at constant area, which the two-law form (μ(1) = 0) cannot."""
     from .export import ExportError, check_at, unit_system
     from .law import ValidityWarning
     from .transverse import TransverseMaterial
-    for law, want, name in ((compaction_law, "core", "compaction_law"),
-                            (shear_law, "cell_shear", "shear_law")):
+    pairs = [(compaction_law, "core", "compaction_law"), (shear_law, "cell_shear", "shear_law")]
+    if pure_shear_law is not None:
+        pairs.append((pure_shear_law, "cell_pure_shear", "pure_shear_law"))
+    for law, want, name in pairs:
         if law.target != want:
             raise LawError(f"{name} has target {law.target!r}; a law of target {want!r} is "
                            "needed (fit it with target=" + repr(want) + ")")
@@ -148,7 +170,8 @@ def material_from_cells(compaction_law, shear_law, at, units="SI", axial_modulus
         secant = float(compaction_law.stress(eb, **at_b)) / eb
     p[0], mu[0] = 0.0, 0.0
     notes = []
-    for name, v, d, x in (("pc", p, dp, e_b), ("mu", mu, dmu, e_u)):
+    tables = [("pc", p, dp, e_b)] + ([("mu", mu, dmu, e_u)] if pure_shear_law is None else [])
+    for name, v, d, x in tables:
         chord = (v[1] - v[0]) / (x[1] - x[0])
         if not np.isfinite(d[0]) or abs(d[0]) > CHORD_LIMIT * abs(chord):
             # an unbounded tangent at 0 (a power law with n < 1): the table starts
@@ -168,16 +191,104 @@ def material_from_cells(compaction_law, shear_law, at, units="SI", axial_modulus
     axial_modulus, longitudinal_shear, assumed = _unmeasured(
         compaction_law, at_b, vf0, eb, secant, axial_modulus, longitudinal_shear)
     notes += assumed
-    notes.append(f"identified from cells: pc(Jt) = core law of the biaxial cell at "
-                 f"1 - sqrt(Jt), mu(Jt) = cell_shear law of the uniaxial cell at 1 - Jt, "
-                 f"Jt in [{jt_min:.4g}, 1]")
     provenance = {"compaction": _provenance(compaction_law, "pc(Jt), biaxial cell"),
                   "shear": _provenance(shear_law, "mu(Jt), uniaxial cell"),
                   "at": dict(at_b, **at_u), "jt_min": jt_min, "units": sname}
+    nu = 0.0
+    if pure_shear_law is None:
+        mu_t, dmu_t = mu, -dmu
+        notes.append(f"identified from cells: pc(Jt) = core law of the biaxial cell at "
+                     f"1 - sqrt(Jt), mu(Jt) = cell_shear law of the uniaxial cell at "
+                     f"1 - Jt, Jt in [{jt_min:.4g}, 1]")
+    else:
+        at_s, notes_s = check_at(pure_shear_law, at, extrapolate, None, defaults)
+        shear = shear_from_cells(shear_law, at_u, pure_shear_law, at_s, jt_min, points,
+                                 shear_degree)
+        mu_t, dmu_t, nu = shear["mu"](jt), shear["dmu"](jt), shear["nu"]
+        if np.any(mu_t < 0):
+            raise ExportError(f"the identified shear modulus is negative at {at} "
+                              f"(mu(1) {shear['mu0']:.4g} Pa): no material")
+        notes = list(dict.fromkeys(notes + notes_s))
+        notes.append(f"identified from cells: pc(Jt) = core law of the biaxial cell at "
+                     f"1 - sqrt(Jt); mu(1) = {shear['mu0']:.6g} Pa and nu = {nu:.6g} Pa "
+                     f"from the pure-shear cell (its deviator 2 (mu(1) + nu beta) sinh "
+                     f"gamma, within {100 * shear['pure_shear_residual']:.1f} %), mu(Jt) = "
+                     f"mu(1) + a degree-{shear_degree} polynomial in 1 - Jt from the "
+                     f"uniaxial cell's secant less nu beta (within "
+                     f"{100 * shear['uniaxial_residual']:.1f} %), Jt in [{jt_min:.4g}, 1]")
+        provenance["pure_shear"] = _provenance(pure_shear_law, "mu(1) and nu, pure-shear cell")
+        provenance["shear_form"] = {k: v for k, v in shear.items() if k not in ("mu", "dmu")}
     return TransverseMaterial(
         axial_modulus * scale, longitudinal_shear * scale, vf0, jt, p * scale,
-        -dp / (2.0 * np.sqrt(jt)) * scale, mu * scale, -dmu * scale, sname, tuple(notes),
-        provenance)
+        -dp / (2.0 * np.sqrt(jt)) * scale, mu_t * scale, dmu_t * scale, sname, tuple(notes),
+        provenance, shear_stiffening=nu * scale)
+
+
+def shear_from_cells(shear_law, at_u, pure_shear_law, at_s, jt_min, points=33,
+                     degree=SHEAR_DEGREE):
+    """The shear part of the material, μ(Jt) + ν β, from the two shear tests of the
+    cells at ``points`` strains each [Pa]:
+
+    * pure shear at constant area (Jt = 1, γ = 2 ln(1/(1 − ε)), β = cosh γ − 1): the
+      form's deviator is 2 (μ(1) + ν β) sinh γ, so M = d / (2 sinh γ) of the
+      ``cell_pure_shear`` law d is a straight line in β: μ(1) and ν by least squares
+      relative to M (ν ≥ 0, μ(1) ≥ 0);
+    * uniaxial strain (Jt = 1 − ε, β = (1 − Jt)² / (2 Jt)): the form's secant modulus
+      (σxx − σyy) / (1/Jt² − 1) is μ(Jt) + ν β, so the ``cell_shear`` law less ν β is
+      μ(Jt): fitted as μ(1) + Σ c_k (1 − Jt)^k, k = 1..``degree``, by least squares
+      relative to the secant, from a tenth of the strain range (a law passes through
+      p(0) = 0, which is no modulus) down to ``jt_min``.
+
+    Returns a dict: ``mu0``, ``nu``, ``coefficients`` (c_1..c_degree), ``degree``, the
+    largest relative residuals of the two fits (``pure_shear_residual``,
+    ``uniaxial_residual``), and the callables ``mu(jt)`` and ``dmu(jt)`` (dμ/dJt)."""
+    from .export import ExportError
+    from .law import ValidityWarning
+    es_max = float(pure_shear_law.validity["strain"]["max"])
+    es = np.linspace(0.0, es_max, int(points))[1:]
+    # (the secant from a tenth of the range on: a law through p(0) = 0 is no modulus
+    # near 0, where the cells' secant tends to μ(1) > 0)
+    eu = np.linspace(0.1 * (1.0 - jt_min), 1.0 - jt_min, int(points))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ValidityWarning)
+        d = np.asarray(pure_shear_law.stress(es, **at_s), float)
+        secant = np.asarray(shear_law.stress(eu, **at_u), float)
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(secant))):
+        raise ExportError("a shear law of the cells is not finite at this point: no material")
+    gamma = 2.0 * np.log(1.0 / (1.0 - es))
+    beta_s = np.cosh(gamma) - 1.0
+    m = d / (2.0 * np.sinh(gamma))
+    w = 1.0 / np.maximum(np.abs(m), 1e-300)
+    A = np.stack([np.ones_like(beta_s), beta_s], axis=1)
+    mu0, nu = np.linalg.lstsq(A * w[:, None], m * w, rcond=None)[0]
+    if nu < 0:                               # no softening with the distortion
+        nu = 0.0
+        mu0 = float(np.sum(w * w * m) / np.sum(w * w))
+    if mu0 < 0:
+        mu0 = 0.0
+        nu = max(float(np.sum(w * w * beta_s * m) / np.sum(w * w * beta_s ** 2)), 0.0)
+    mu0, nu = float(mu0), float(nu)
+    res_s = float(np.max(np.abs(mu0 + nu * beta_s - m) * w))
+    jt_u = 1.0 - eu
+    beta_u = (1.0 - jt_u) ** 2 / (2.0 * jt_u)
+    y = secant - nu * beta_u - mu0
+    wu = 1.0 / np.maximum(np.abs(secant), 1e-300)
+    X = np.stack([eu ** k for k in range(1, int(degree) + 1)], axis=1)
+    coef = np.linalg.lstsq(X * wu[:, None], y * wu, rcond=None)[0]
+    res_u = float(np.max(np.abs(X @ coef - y) * wu))
+    powers = np.arange(1, int(degree) + 1)
+
+    def mu(jt):
+        x = 1.0 - np.asarray(jt, float)
+        return mu0 + (x[..., None] ** powers) @ coef
+
+    def dmu(jt):
+        x = 1.0 - np.asarray(jt, float)
+        return -((powers * x[..., None] ** (powers - 1)) @ coef)
+
+    return {"mu0": mu0, "nu": nu, "coefficients": [float(c) for c in coef],
+            "degree": int(degree), "pure_shear_residual": res_s,
+            "uniaxial_residual": res_u, "mu": mu, "dmu": dmu}
 
 
 def tangent_eigenvalues(material, strain_max=None, points=25):

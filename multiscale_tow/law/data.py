@@ -18,7 +18,14 @@ What is fitted (``target``):
   p(0) = 0): for a transversely isotropic material under F = diag(1, 1, 1 − ε) (fibres
   out of the plane), σ_xx − σ_yy = μ(Jt) (1/Jt² − 1) with Jt = 1 − ε exactly, so the
   ratio is the μ of ``law.transverse`` at Jt = 1 − ε. Only a cube whose base scene is
-  a periodic uniaxial cell is accepted.
+  a periodic uniaxial cell is accepted;
+* ``"cell_pure_shear"``: the transverse deviator σ_xx − σ_yy [Pa] of a periodic cell in
+  pure shear at constant area (``loading.path = "shear"``), which is 0 at ε = 0 and rises
+  with the distortion: for the material of ``law.transverse`` it is
+  2 (μ(1) + ν β) sinh γ with γ = 2 ln(1/(1 − ε)), β = cosh γ − 1, from which
+  :func:`~multiscale_tow.law.cell_material.material_from_cells` identifies μ(1) and the
+  shear stiffening ν. Only a cube whose base scene is a periodic pure-shear cell is
+  accepted.
 
 Points that failed, or with any non-converged increment, are excluded and counted;
 so are points whose sensitivity check (design ``sensitivity = true``) found a force
@@ -44,7 +51,7 @@ __all__ = ["Data", "TARGETS", "prepare", "cell_loading", "cell_shear_modulus",
            "stack_points", "physics_provenance",
            "ensemble_irreproducible", "split"]
 
-TARGETS = ("pressure", "stress", "core", "cell_shear")
+TARGETS = ("pressure", "stress", "core", "cell_shear", "cell_pure_shear")
 
 
 @dataclass
@@ -222,6 +229,9 @@ def prepare(cube, target="pressure", exclude_unstable=False,
         p = cell_shear_modulus(stacked.core_stress_xx.transpose("point", "strain").values,
                                stacked.core_stress_yy.transpose("point", "strain").values,
                                cube.strain.values.astype(float))
+    elif target == "cell_pure_shear":
+        p = (stacked.core_stress_xx.transpose("point", "strain").values
+             - stacked.core_stress_yy.transpose("point", "strain").values)
     else:
         p = -stacked.core_stress_yy.transpose("point", "strain").values
         lateral = -stacked.core_stress_xx.transpose("point", "strain").values[ok]
@@ -249,16 +259,17 @@ def _check_target(cube, target):
     if target == "core" and "core_stress_yy" not in cube:
         raise LawError("target = 'core' needs the variable 'core_stress_yy', which this cube "
                        "does not have (it was made by an older multiscale_tow): rerun the sweep")
-    if target == "cell_shear":
+    if target in ("cell_shear", "cell_pure_shear"):
+        want = "uniaxial" if target == "cell_shear" else "shear"
         lateral, path = cell_loading(cube)
-        if lateral != "periodic" or path != "uniaxial":
+        if lateral != "periodic" or path != want:
             raise LawError(
-                "target = 'cell_shear' needs a cube of periodic cells on the uniaxial path "
-                "(base scene loading.lateral = 'periodic', loading.path = 'uniaxial'); this "
+                f"target = {target!r} needs a cube of periodic cells on the {want} path "
+                f"(base scene loading.lateral = 'periodic', loading.path = {want!r}); this "
                 f"cube's base scene has loading.lateral = {lateral!r}, loading.path = "
                 f"{path!r}")
         if "core_stress_xx" not in cube:
-            raise LawError("target = 'cell_shear' needs the variables 'core_stress_xx' and "
+            raise LawError(f"target = {target!r} needs the variables 'core_stress_xx' and "
                            "'core_stress_yy', which this cube does not have")
 
 

@@ -8,11 +8,14 @@ The material (fibre direction ``a0``, unit, in the reference configuration; by d
 ``diag(1, l2, l3)``), ``β = x − 1 ≥ 0`` and the longitudinal shear
 ``s = I5 / I4² − 1 ≥ 0``, the energy per unit reference volume is
 
-    W = (E1/8) (I4 − 1)² + Wc(Jt) + μ(Jt) β + (GL/2) s
+    W = (E1/8) (I4 − 1)² + Wc(Jt) + μ(Jt) β + (ν/2) β² + (GL/2) s
 
 with ``Wc' = −pc``: ``pc(Jt)`` is the compaction pressure (``pc = 0`` for ``Jt ≥ 1``, a dry
 tow carries no transverse tension, ``Wc(1) = 0``), ``μ(Jt)`` the transverse shear
-modulus (held at ``μ(1)`` for ``Jt > 1``). Both are tables: knots ``Jt_k`` descending
+modulus (held at ``μ(1)`` for ``Jt > 1``) and ν (``shear_stiffening``, a constant, 0 by
+default) the stiffening of the transverse shear with the distortion itself: at constant
+area the shear modulus is μ + ν β (the periodic cells' pure shear,
+:mod:`multiscale_tow.law.cell_material`). pc and μ are tables: knots ``Jt_k`` descending
 from 1, values and slopes, evaluated by cubic Hermite interpolation (the last cubic
 continued below the last knot); ``Wc`` is the exact integral of the Hermite ``pc``.
 
@@ -27,7 +30,11 @@ same formulas; this module is their reference.
 Compaction by ``F = diag(1, 1, λ)`` (``λ = 1 − ε``) gives ``Jt = λ``,
 ``β = (1 − λ)² / (2λ)`` and
 
-    σ33 = −pc(λ) + μ'(λ) (1 − λ)² / (2λ) − μ(λ) (1/λ² − 1) / 2
+    σ33 = −pc(λ) + μ'(λ) (1 − λ)² / (2λ) − (μ(λ) + ν β) (1/λ² − 1) / 2
+
+and in-plane principal stretches (λ2, λ3), ``γ = ln(λ2/λ3)``, ``β = cosh γ − 1``:
+the mean transverse pressure is ``pc(Jt) − μ'(Jt) β`` and the transverse deviator
+``σ22 − σ33 = 2 (μ + ν β) sinh γ / Jt``.
 
 >>> m = TransverseMaterial.linear(axial_modulus=1e3, longitudinal_shear=1.0, vf0=0.5,
 ...                               bulk=10.0, shear=2.0)
@@ -82,7 +89,8 @@ class TransverseMaterial:
 
     ``knots`` (K,) are values of Jt descending from 1; ``pressure``/``pressure_slope``
     are pc and dpc/dJt there, ``shear``/``shear_slope`` μ and dμ/dJt; ``axial_modulus``
-    is E1, ``longitudinal_shear`` GL, ``vf0`` the initial fibre volume fraction;
+    is E1, ``longitudinal_shear`` GL, ``vf0`` the initial fibre volume fraction,
+    ``shear_stiffening`` ν (≥ 0, the distortion energy's (ν/2) β²);
     ``notes`` are lines for an export's header, ``provenance`` where the tables came
     from (``from_cells``: the two laws, their CV errors and cubes).
     """
@@ -97,6 +105,7 @@ class TransverseMaterial:
     stress_unit: str = "Pa"
     notes: tuple = ()
     provenance: dict = field(default_factory=dict)
+    shear_stiffening: float = 0.0
 
     def __post_init__(self):
         for name in ("knots", "pressure", "pressure_slope", "shear", "shear_slope"):
@@ -112,7 +121,7 @@ class TransverseMaterial:
             raise ValueError(f"pressure at Jt = 1 must be 0, got {self.pressure[0]!r}")
         if np.any(self.shear < 0):
             raise ValueError("shear: the transverse shear modulus must be >= 0")
-        for name in ("axial_modulus", "longitudinal_shear"):
+        for name in ("axial_modulus", "longitudinal_shear", "shear_stiffening"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} = {getattr(self, name)!r}: finite and >= 0")
         if not 0 < self.vf0 < 1:
@@ -169,9 +178,10 @@ class TransverseMaterial:
         s = i5 / i4 ** 2 - 1
         pc, _, wc = self._pc(jt)
         mu, dmu = self._mu(jt)
-        e1, gl = self.axial_modulus, self.longitudinal_shear
-        w = e1 / 8 * (i4 - 1) ** 2 + wc + mu * (x - 1) + gl / 2 * s
+        e1, gl, nu = self.axial_modulus, self.longitudinal_shear, self.shear_stiffening
+        w = e1 / 8 * (i4 - 1) ** 2 + wc + mu * (x - 1) + nu / 2 * (x - 1) ** 2 + gl / 2 * s
         wj = -pc + dmu * (x - 1)              # ∂W/∂Jt
+        mu = mu + nu * (x - 1)                # ∂W/∂x: the shear modulus at this distortion
         w1 = mu * i4 / (2 * r)
         w3 = wj * jt / (2 * i3) - mu * x / (2 * i3)
         w4 = (e1 / 4 * (i4 - 1) - wj * jt / (2 * i4) + mu * (i1 / (2 * r) - x / (2 * i4))
@@ -237,14 +247,19 @@ class TransverseMaterial:
     # the tables from cell laws ---------------------------------------------------------
     @classmethod
     def from_cells(cls, compaction_law, shear_law, at, units="SI", axial_modulus=None,
-                   longitudinal_shear=None, points=33, extrapolate=False, defaults=None):
+                   longitudinal_shear=None, points=33, extrapolate=False, defaults=None,
+                   pure_shear_law=None, shear_degree=None):
         """The material identified from periodic-cell laws: pc(Jt) from the biaxial
         cell's ``core`` law at ε_b = 1 − √Jt, μ(Jt) from the uniaxial cell's
-        ``cell_shear`` law at ε_u = 1 − Jt; E1 and GL still assumed.
-        :func:`multiscale_tow.law.cell_material.material_from_cells` says how."""
-        from .cell_material import material_from_cells
-        return material_from_cells(compaction_law, shear_law, at, units, axial_modulus,
-                                   longitudinal_shear, points, extrapolate, defaults)
+        ``cell_shear`` law at ε_u = 1 − Jt, and with ``pure_shear_law`` (the pure-shear
+        cell's ``cell_pure_shear`` law) μ(1) and the shear stiffening ν from it; E1 and
+        GL still assumed. :func:`multiscale_tow.law.cell_material.material_from_cells`
+        says how."""
+        from .cell_material import SHEAR_DEGREE, material_from_cells
+        return material_from_cells(
+            compaction_law, shear_law, at, units, axial_modulus, longitudinal_shear, points,
+            extrapolate, defaults, pure_shear_law,
+            SHEAR_DEGREE if shear_degree is None else shear_degree)
 
     # the tables from a law ------------------------------------------------------------
     @classmethod
@@ -380,7 +395,8 @@ def _i3(F):
 
 def props(material):
     """The subroutines' constants: ``[E1, GL, Vf0, K, Jt_1..K, pc_1..K, dpc_1..K,
-    mu_1..K, dmu_1..K]`` (NPROPS = 4 + 5K) and their labels."""
+    mu_1..K, dmu_1..K]`` (NPROPS = 4 + 5K), then ``nu`` where the material has a shear
+    stiffening (NPROPS = 5 + 5K), and their labels."""
     m, k = material, material.knots.size
     values = [m.axial_modulus, m.longitudinal_shear, m.vf0, float(k)]
     labels = ["E1", "GL", "Vf0", "K"]
@@ -388,6 +404,9 @@ def props(material):
                       ("mu", m.shear), ("dmu/dJt", m.shear_slope)):
         values += [float(v) for v in arr]
         labels += [f"{name} {i + 1}" for i in range(k)]
+    if m.shear_stiffening:
+        values.append(float(m.shear_stiffening))
+        labels.append("nu")
     return values, labels
 
 
@@ -396,4 +415,6 @@ def from_props(values, stress_unit="?"):
     v = np.asarray(values, float)
     k = int(round(v[3]))
     t = v[4:4 + 5 * k].reshape(5, k)
-    return TransverseMaterial(v[0], v[1], v[2], *t, stress_unit=stress_unit)
+    nu = float(v[4 + 5 * k]) if v.size > 4 + 5 * k else 0.0
+    return TransverseMaterial(v[0], v[1], v[2], *t, stress_unit=stress_unit,
+                              shear_stiffening=nu)

@@ -34,14 +34,27 @@ def stretch(path, e):
             "shear": (1.0 / (1.0 - e), 1.0 - e)}[path]
 
 
-def cell_cube(path, strain_max=0.25, increments=10, lateral="periodic", replicates=2):
-    """A cube of cells made of ``known_material`` (over the fibre modulus): the stresses
-    are transverse.py's Cauchy stress at F = diag(1, λx, λy)."""
+def stiffened_material(fiber_modulus=250e9):
+    """A tow that carries shear at constant area and stiffens with the distortion:
+    μ = B (0.3 + q + 2 q²) (μ(1) = 0.3 B), ν = 5 B, pc as ``known_material``."""
+    from dataclasses import replace
+    m = known_material(fiber_modulus)
+    q = 1.0 - m.knots
+    b = 1e6 * fiber_modulus / 250e9
+    return replace(m, shear=b * (0.3 + q + 2 * q * q), shear_slope=-b * (1 + 4 * q),
+                   shear_stiffening=5 * b)
+
+
+def cell_cube(path, strain_max=0.25, increments=10, lateral="periodic", replicates=2,
+              make=known_material):
+    """A cube of cells made of ``make(fibre modulus)`` (``known_material``) over the
+    fibre modulus: the stresses are transverse.py's Cauchy stress at
+    F = diag(1, λx, λy)."""
     strain = np.linspace(0.0, strain_max, increments + 1)
     sxx = np.empty((MODULI.size, replicates, strain.size))
     syy = np.empty_like(sxx)
     for i, ef in enumerate(MODULI):
-        m = known_material(ef)
+        m = make(ef)
         for k, e in enumerate(strain):
             lx, ly = stretch(path, e)
             s = m.cauchy(np.diag([1.0, lx, ly]))
@@ -195,6 +208,72 @@ def test_an_unbounded_tangent_at_zero_starts_the_table_with_the_chord():
     assert m.shear_slope[0] == pytest.approx(chord, rel=1e-12)
     assert m.shear_slope[1] == pytest.approx(-2e6 * 0.5 / np.sqrt(1 - m.knots[1]), rel=1e-12)
     assert any(n.startswith("mu: the law's tangent at strain 0 is unbounded") for n in m.notes)
+
+
+def test_the_cell_pure_shear_target_is_the_deviator_of_a_pure_shear_cell():
+    cube = cell_cube("shear", make=stiffened_material)
+    data = prepare(cube, target="cell_pure_shear")
+    sxx = cube.core_stress_xx.stack(point=("fiber_modulus", "replicate")).transpose(
+        "point", "strain").values
+    syy = cube.core_stress_yy.stack(point=("fiber_modulus", "replicate")).transpose(
+        "point", "strain").values
+    np.testing.assert_array_equal(data.p, sxx - syy)
+    # 2 (mu(1) + nu beta) sinh gamma, written out from the form
+    e = cube.strain.values
+    g = 2 * np.log(1 / (1 - e))
+    b = 1e6 * MODULI[0] / 250e9
+    np.testing.assert_allclose(data.p[0], 2 * (0.3 * b + 5 * b * (np.cosh(g) - 1)) * np.sinh(g),
+                               rtol=1e-12, atol=1e-9 * b)
+    for path, lateral in (("uniaxial", "periodic"), ("shear", "die")):
+        with pytest.raises(LawError, match="'cell_pure_shear' needs a cube of periodic cells"):
+            prepare(cell_cube(path, lateral=lateral), target="cell_pure_shear")
+
+
+@pytest.fixture(scope="module")
+def stiffened_laws():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return (fit(cell_cube("biaxial", 0.15, make=stiffened_material), target="core"),
+                fit(cell_cube("uniaxial", 0.25, make=stiffened_material), target="cell_shear"),
+                fit(cell_cube("shear", 0.25, make=stiffened_material),
+                    target="cell_pure_shear"))
+
+
+def test_the_shear_of_a_stiffened_material_is_identified_back_from_its_cells(stiffened_laws):
+    """Laws fitted to the three cells of a known material with μ(1) > 0 and ν > 0
+    give back μ(1), ν and μ(Jt), and the material predicts the pure-shear cells (mean
+    pressure and deviator) that the two-law form (μ(1) = 0, ν = 0) misses."""
+    comp, shear, pure = stiffened_laws
+    at = {"fiber_modulus": 250e9}
+    m = TransverseMaterial.from_cells(comp, shear, at, pure_shear_law=pure)
+    known = stiffened_material(250e9)
+    form = m.provenance["shear_form"]
+    assert form["mu0"] == pytest.approx(known.shear[0], rel=0.01)
+    assert m.shear_stiffening == pytest.approx(known.shear_stiffening, rel=0.01)
+    jt = m.knots
+    np.testing.assert_allclose(m.shear_at(jt), known.shear_at(jt), rtol=0.01)
+    assert form["pure_shear_residual"] < 0.03 and form["uniaxial_residual"] < 0.02
+    assert any("from the pure-shear cell" in n for n in m.notes)
+    assert m.provenance["pure_shear"]["target"] == "cell_pure_shear"
+    cube = cell_cube("shear", make=stiffened_material)
+    new = check_cells(lambda a: TransverseMaterial.from_cells(comp, shear, a,
+                                                              pure_shear_law=pure), cube)
+    old = check_cells(lambda a: TransverseMaterial.from_cells(comp, shear, a), cube)
+    err = lambda ds, k: float(np.nanmax(np.abs(ds[f"relative_error_{k}"].values)))  # noqa: E731
+    assert err(new, "deviator") < 0.03 and err(new, "mean_pressure") < 0.1
+    assert err(old, "deviator") > 0.5
+    # its tangent is positive definite on the compaction paths (on pure shear it is
+    # where ν β outgrows the pressure μ'(1) β that a distortion makes at Jt = 1)
+    ev = tangent_eigenvalues(m)
+    assert bool(ev.positive_definite.sel(path=["uniaxial", "biaxial"]).isel(
+        step=slice(1, None)).all())
+
+
+def test_a_pure_shear_law_of_another_target_is_refused(stiffened_laws):
+    comp, shear, pure = stiffened_laws
+    with pytest.raises(LawError, match="pure_shear_law has target 'cell_shear'"):
+        TransverseMaterial.from_cells(comp, shear, {"fiber_modulus": 250e9},
+                                      pure_shear_law=shear)
 
 
 def test_the_study_identifies_and_checks_a_material_from_three_small_cell_sweeps(tmp_path,

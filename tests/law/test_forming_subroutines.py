@@ -28,6 +28,23 @@ def material():
     return TransverseMaterial.from_law(law, AT)
 
 
+@pytest.fixture(scope="module")
+def stiffened(material):
+    """The law's material with a shear modulus that grows with compaction,
+    μ = μ₀ (1 + 40 (1 − Jt)²), and a shear stiffening ν = 30 μ₀: every term of the
+    form is live."""
+    from dataclasses import replace
+    t = material.knots
+    mu0 = float(material.shear[0])
+    return replace(material, shear=mu0 * (1 + 40 * (1 - t) ** 2),
+                   shear_slope=-80 * mu0 * (1 - t), shear_stiffening=30 * mu0)
+
+
+@pytest.fixture(params=["law", "stiffened"])
+def either(request, material, stiffened):
+    return material if request.param == "law" else stiffened
+
+
 def rotation(axis, angle):
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
@@ -41,7 +58,8 @@ def compacted(eps, lateral=0.0, shear=0.0):
 
 
 # -- the Python reference ----------------------------------------------------------------
-def test_stress_is_the_derivative_of_the_energy(material):
+def test_stress_is_the_derivative_of_the_energy(either):
+    material = either
     rng = np.random.default_rng(1)
     for _ in range(5):
         F = compacted(0.03, 0.01) + 0.02 * rng.standard_normal((3, 3))
@@ -57,7 +75,8 @@ def test_stress_is_the_derivative_of_the_energy(material):
                                    atol=1e-12 * np.abs(P).max())
 
 
-def test_no_stress_and_no_energy_in_the_reference_state(material):
+def test_no_stress_and_no_energy_in_the_reference_state(either):
+    material = either
     assert np.abs(material.cauchy(np.eye(3))).max() == 0
     assert material.energy(np.eye(3)) == 0
 
@@ -112,7 +131,8 @@ def test_a_shear_ratio_the_law_cannot_carry_is_refused():
     assert np.all(m.pressure[1:] > 0)
 
 
-def test_objectivity(material):
+def test_objectivity(either):
+    material = either
     F = compacted(0.04, 0.01, 0.05)
     Q = rotation([1, 2, 3], 0.7)
     # round-off in I4 - 1 is amplified by the stiff fibre: E1 times the machine epsilon
@@ -134,12 +154,43 @@ def tangent_by_differences(m, F, h=1e-7):
     return out
 
 
-def test_the_tangent_is_the_derivative_of_the_stress(material):
+def test_the_tangent_is_the_derivative_of_the_stress(either):
+    material = either
     for F in (compacted(0.03), compacted(0.04, 0.02, 0.1) @ rotation([0, 1, 1], 0.3)):
         T = material.tangent(F)
         np.testing.assert_allclose(T, tangent_by_differences(material, F),
                                    atol=1e-6 * np.abs(T).max())
         np.testing.assert_allclose(T, T.T, atol=1e-10 * np.abs(T).max())
+
+
+def test_pure_shear_of_a_stiffened_material_is_its_form(stiffened):
+    """F = diag(1, 1/λ, λ) (constant area, Jt = 1): γ = ln(λ2/λ3) = −2 ln λ,
+    β = cosh γ − 1; the deviator σ22 − σ33 = 2 (μ(1) + ν β) sinh γ, the mean transverse
+    pressure −μ'(1) β (pc(1) = 0), no fibre stress: computed here from the form, not
+    from the code's invariants."""
+    m = stiffened
+    lam = np.linspace(0.99, 0.75, 13)
+    F = np.array([np.diag([1.0, 1.0 / x, x]) for x in lam])
+    sig = m.cauchy(F)
+    g = -2 * np.log(lam)
+    beta = np.cosh(g) - 1
+    mu1, dmu1 = float(m.shear[0]), float(m.shear_slope[0])
+    scale = np.abs(sig).max()
+    np.testing.assert_allclose(sig[:, 1, 1] - sig[:, 2, 2],
+                               2 * (mu1 + m.shear_stiffening * beta) * np.sinh(g),
+                               rtol=1e-12)
+    np.testing.assert_allclose(-(sig[:, 1, 1] + sig[:, 2, 2]) / 2, -dmu1 * beta,
+                               rtol=1e-10, atol=1e-12 * scale)
+    np.testing.assert_allclose(sig[:, 0, 0], 0, atol=1e-12 * scale)
+    # the energy of the distortion alone: μ(1) β + ν β² / 2
+    np.testing.assert_allclose(m.energy(F), mu1 * beta + m.shear_stiffening * beta ** 2 / 2,
+                               rtol=1e-12)
+
+
+def test_a_negative_shear_stiffening_is_refused(material):
+    from dataclasses import replace
+    with pytest.raises(ValueError, match="shear_stiffening"):
+        replace(material, shear_stiffening=-1.0)
 
 
 def test_tangent_is_positive_definite_over_the_reference_law_validity():
@@ -197,9 +248,9 @@ def _nums(values):
 @pytest.fixture(scope="module")
 def umat(tmp_path_factory, material):
     exe = _build(tmp_path_factory.mktemp("umat_fs"), DATA / "umat_tow_fs.f", "UMAT")
-    pr = props(material)[0]
 
-    def run(Fs):
+    def run(Fs, mat=material):
+        pr = props(mat)[0]
         out = _run(exe, [str(len(pr)), _nums(pr), str(len(Fs))] + [_nums(F) for F in Fs])
         return out[:, :6], out[:, 6:42].reshape(-1, 6, 6).transpose(0, 2, 1), \
             out[:, 42:48], out[:, 48]
@@ -209,9 +260,10 @@ def umat(tmp_path_factory, material):
 @pytest.fixture(scope="module")
 def vumat(tmp_path_factory, material):
     exe = _build(tmp_path_factory.mktemp("vumat"), DATA / "vumat_tow.f", "VUMAT")
-    pr = props(material)[0]
 
-    def run(Fs, density=1.0, step_time=1.0, strain_inc=None, stress_old=None):
+    def run(Fs, density=1.0, step_time=1.0, strain_inc=None, stress_old=None,
+            mat=material):
+        pr = props(mat)[0]
         lines = [str(len(pr)), _nums(pr), str(len(Fs)), f"{step_time!r} {step_time!r}"]
         for k, F in enumerate(Fs):
             R, U = polar(F)
@@ -225,6 +277,13 @@ def vumat(tmp_path_factory, material):
         out = _run(exe, lines)
         return out[:, :6], out[:, 6:12], out[:, 12]
     return run
+
+
+def shears():
+    """Transverse pure shear at constant area, and with compaction."""
+    lam = np.linspace(0.98, 0.8, 6)
+    return ([np.diag([1.0, 1.0 / x, x]) for x in lam]
+            + [np.diag([1.0, 1.0 / x ** 0.5, x]) for x in lam])
 
 
 def polar(F):
@@ -242,9 +301,11 @@ def compactions():
     return [compacted(e) for e in eps] + [compacted(e, e / 2) for e in eps]
 
 
-def test_umat_compaction_matches_the_python_material(umat, material):
-    Fs = compactions()
-    stress, ddsdde, statev, sse = umat(Fs)
+@pytest.mark.parametrize("which", ["law", "stiffened"])
+def test_umat_compaction_matches_the_python_material(umat, which, request):
+    material = request.getfixturevalue("material" if which == "law" else "stiffened")
+    Fs = compactions() + shears()
+    stress, ddsdde, statev, sse = umat(Fs, mat=material)
     for F, s, d, st, e in zip(Fs, stress, ddsdde, statev, sse):
         ref = voigt(material.cauchy(F), UM)
         np.testing.assert_allclose(s, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
@@ -271,9 +332,11 @@ def test_umat_tangent_is_the_finite_difference_of_its_stress(umat, material):
     np.testing.assert_allclose(d, np.array(cols).T, atol=1e-6 * np.abs(d).max())
 
 
-def test_vumat_compaction_matches_the_python_material(vumat, material):
-    Fs = compactions()
-    stress, state, _ = vumat(Fs)
+@pytest.mark.parametrize("which", ["law", "stiffened"])
+def test_vumat_compaction_matches_the_python_material(vumat, which, request):
+    material = request.getfixturevalue("material" if which == "law" else "stiffened")
+    Fs = compactions() + shears()
+    stress, state, _ = vumat(Fs, mat=material)
     for F, s, st in zip(Fs, stress, state):
         ref = voigt(material.cauchy(F), VU)
         np.testing.assert_allclose(s, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
@@ -401,3 +464,31 @@ def test_a_law_without_fibre_modulus_needs_an_axial_modulus():
         TransverseMaterial.from_law(law, {})
     m = TransverseMaterial.from_law(law, {}, axial_modulus=1e11)
     assert m.axial_modulus == 1e11           # given: used as it is
+
+
+@pytest.mark.parametrize("which", ["umat", "vumat"])
+def test_the_subroutines_refuse_a_negative_stiffening_or_a_wrong_count(which, stiffened,
+                                                                      tmp_path_factory):
+    """NPROPS is 4 + 5K or 5 + 5K (ν last, ≥ 0): anything else stops the analysis with
+    a message (the driver's XIT / XPLB_EXIT stop with code 3)."""
+    src, name = ((DATA / "umat_tow_fs.f", "UMAT") if which == "umat"
+                 else (DATA / "vumat_tow.f", "VUMAT"))
+    exe = _build(tmp_path_factory.mktemp(f"refuse_{which}"), src, name)
+    good = props(stiffened)[0]
+    F = compacted(0.02)
+    if which == "umat":
+        tail = [_nums(F)]
+    else:
+        R, U = polar(F)
+        tail = ["1.0 1.0", " ".join(["1.0", _nums([U[i, j] for i, j in VU]),
+                                     _nums([F[0, 0], F[1, 1], F[2, 2], F[0, 1], F[1, 2],
+                                            F[2, 0], F[1, 0], F[2, 1], F[0, 2]]),
+                                     _nums(np.zeros(6)), _nums(np.zeros(6)), "0.0"])]
+    for pr, ok in ((good, True), (good[:-1], True), (good[:-1] + [0.0, 1.0], False),
+                   (good[:-1] + [-1.0], False)):
+        res = subprocess.run([str(exe)], input="\n".join([str(len(pr)), _nums(pr), "1"]
+                                                        + tail) + "\n",
+                             capture_output=True, text=True)
+        assert (res.returncode == 0) == ok, (len(pr), res.stdout + res.stderr)
+        if not ok:
+            assert "not a tow material" in res.stdout + res.stderr

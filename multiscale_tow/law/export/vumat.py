@@ -6,8 +6,9 @@ fibre along 1, compacted along 3 to the law's largest strain with a smooth ampli
 
 The constants (``transverse.props``), in the unit system's stress unit:
 ``E1, GL, Vf0, K``, then ``K`` knots Jt (descending from 1), ``pc``, ``dpc/dJt``, ``mu``,
-``dmu/dJt`` at the knots. E1, GL and mu are stated assumptions until a law carries
-identified ones (``TransverseMaterial.from_law``).
+``dmu/dJt`` at the knots, and for a material with a shear stiffening (identified from
+the cells' pure shear) ``nu`` last (NPROPS = 5 + 5K instead of 4 + 5K). E1, GL and mu are
+stated assumptions in a material of a law (``TransverseMaterial.from_law``).
 
 Run with ``abaqus job=<deck> user=vumat_tow.f`` (or ``umat_tow_fs.f``; the source is
 copied beside the deck).
