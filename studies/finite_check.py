@@ -9,9 +9,20 @@ over the strains reached (the definition of ``multiscale-tow check``), the width
 ``max |W_meso − W_micro| / W_micro(0)``, and the forces at four strains.
 
     python studies/finite_check.py LAW.json CUBE.nc [--points K] [--json OUT.json]
+                                   [--cells DIR] [--fem]
 
 A free tow carries the scene's coating belt (E_r h = coating modulus × thickness); a
 tow in a die none (see ``meso.design_points.meso_for_scene``).
+
+With ``--cells DIR`` (the output folder of ``studies/cell_material.py``: its
+``cells_biaxial.nc``, ``cells_uniaxial.nc`` and ``cells_shear.nc``) the material is the
+one identified from the periodic cells instead (``TransverseMaterial.from_cells`` with
+the pure-shear law), at the point's fibre modulus and the cube's Vf0: nothing of the
+tows is in it, so every point of the cube is held out of it; LAW.json only chooses the
+points.
+
+With ``--fem`` the meso model is the energy of linear triangles (``meso.fem``), minimised
+at each plate position, instead of the finite volumes of ``meso.finite``.
 """
 from __future__ import annotations
 
@@ -21,7 +32,23 @@ import time
 import warnings
 
 
-def run(law_path, cube_path, points=None):
+def cell_laws(folder):
+    """The three cell laws of a ``studies/cell_material.py`` output folder."""
+    from pathlib import Path
+    import xarray as xr
+    from multiscale_tow.law import fit
+    laws = []
+    for path, target in (("biaxial", "core"), ("uniaxial", "cell_shear"),
+                         ("shear", "cell_pure_shear")):
+        with xr.open_dataset(Path(folder) / f"cells_{path}.nc") as ds:
+            cube = ds.load()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            laws.append(fit(cube, target=target))
+    return laws
+
+
+def run(law_path, cube_path, points=None, cells=None, fem=False):
     import numpy as np
     import xarray as xr
     from multiscale_tow.law.law import Law
@@ -38,12 +65,22 @@ def run(law_path, cube_path, points=None):
     stacked, _, chosen, _ = select_points(law, cube, "held-out")
     strains = cube.strain.values.astype(float)
     rows_out = []
+    laws = cell_laws(cells) if cells else None
     for rows, factors in chosen[:points]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            material = TransverseMaterial.from_law(law, factors)
+            if laws is None:
+                material = TransverseMaterial.from_law(law, factors)
+            else:
+                scene = apply_factors(base, factors)
+                at = {"fiber_modulus": scene.fiber.modulus,
+                      "tow.volume_fraction": scene.tow.volume_fraction}
+                material = TransverseMaterial.from_cells(laws[0], laws[1], at,
+                                                         pure_shear_law=laws[2],
+                                                         extrapolate=True)
         t0 = time.perf_counter()
-        meso = meso_for_scene(apply_factors(base, factors), material, strains, finite=True)
+        meso = meso_for_scene(apply_factors(base, factors), material, strains, finite=True,
+                              fem=fem)
         wall = time.perf_counter() - t0
         f_micro, w_micro, _ = micro_mean(stacked, rows)
         ok = meso.converged.values.astype(bool)
@@ -62,7 +99,9 @@ def run(law_path, cube_path, points=None):
             "wall_s": round(wall, 1), "strains": picks,
             "force_micro_N_per_m": [float(f_micro[k]) for k in at],
             "force_meso_N_per_m": [float(f_meso[k]) for k in at],
-            "mu_Pa": float(material.shear[0])})
+            "mu_Pa": float(material.shear[0]),
+            "material": "cells" if laws is not None else "law",
+            "model": "fem" if fem else "fv"})
         print(json.dumps(rows_out[-1]), flush=True)
     return rows_out
 
@@ -73,8 +112,14 @@ def main(argv=None):
     ap.add_argument("cube")
     ap.add_argument("--points", type=int, default=None, help="the first K held-out points")
     ap.add_argument("--json", default=None, help="write the rows to this file")
+    ap.add_argument("--cells", default=None, metavar="DIR",
+                    help="the material identified from these periodic cells "
+                         "(studies/cell_material.py's output folder)")
+    ap.add_argument("--fem", action="store_true",
+                    help="the energy model of linear triangles (meso.fem) instead of the "
+                         "finite volumes")
     args = ap.parse_args(argv)
-    rows = run(args.law, args.cube, args.points)
+    rows = run(args.law, args.cube, args.points, args.cells, args.fem)
     print("| point | status | reached | force error | width error | wall s |")
     print("|---|---|---|---|---|---|")
     for r in rows:

@@ -15,7 +15,7 @@ from ..law.law import Law, ValidityWarning
 from ..micro.model import build_model
 from ..scene import Scene
 from .material import Material
-from .mesh import ellipse_outline, polygon_mesh, quarter_outline
+from .mesh import ellipse_outline, polygon_mesh, polygon_triangles, quarter_outline
 from .solve import compress
 
 __all__ = ["CheckError", "material_from_law", "meso_for_scene", "select_points", "micro_mean",
@@ -62,7 +62,7 @@ TENSION_BAND = 2e-3
 
 
 def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
-                   finite=False):
+                   finite=False, fem=False):
     """Build the quarter outline of ``scene``'s filaments, mesh it and compress it.
 
     ``material``: a :class:`~.material.Material` (the small-strain model,
@@ -73,8 +73,10 @@ def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
     cut-off blended over ``TENSION_BAND``; in a die it carries none of either: in
     the uniaxial strain of a tow that fills the die the belt along the plate keeps
     its length and the belt along the walls shortens, so a tension-only belt is slack.
+    With ``fem`` (finite strain) the same outline is meshed with linear triangles and
+    its energy minimised (``meso.fem.compress_fem``), with the same belt and band.
     """
-    press = _press(scene, material, finite)
+    press = _press(scene, material, finite, fem)
     model = build_model(scene)
     X = model.X
     centre = (0.0, 0.0) if model.quarter else (
@@ -91,8 +93,7 @@ def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
         right = float(X[:, 0].max()) + dc / 2 - centre[0]
         top = float(X[:, 1].max()) + dc / 2 - centre[1]
         poly = np.array([[0.0, 0.0], [right, 0.0], [right, top], [0.0, top]])
-        mesh = polygon_mesh(poly, top / cells_per_thickness)
-        return press(mesh, strains, top=top, wall=right)
+        return press(poly, top / cells_per_thickness, strains, top=top, wall=right)
     if t.packing == "random" or t.filaments or scene.contact.law == "wavy":
         # a disordered packing's upper envelope is a staircase of single filaments: the
         # continuum is the ellipse that envelops it (where the tow's Vf is measured)
@@ -100,21 +101,28 @@ def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
     else:
         poly = quarter_outline(X, dc, centre)
     top = float(poly[:, 1].max())
-    mesh = polygon_mesh(poly, top / cells_per_thickness)
-    return press(mesh, strains, top=top)
+    return press(poly, top / cells_per_thickness, strains, top=top)
 
 
-def _press(scene, material, finite):
-    """``press(mesh, strains, top=, wall=)``: the plate press of the chosen model."""
+def _press(scene, material, finite, fem=False):
+    """``press(outline, size, strains, top=, wall=)``: the plate press of the chosen
+    model on the outline meshed at ``size``."""
     if not finite:
-        return lambda mesh, strains, **where: compress(mesh, material, strains, **where)
-    from .finite import compress_finite
+        return lambda poly, size, strains, **where: compress(
+            polygon_mesh(poly, size), material, strains, **where)
     if scene.loading.lateral == "die":
         belt, band = 0.0, 0.0
     else:
         belt, band = scene.coating.modulus * scene.coating.thickness, TENSION_BAND
-    return lambda mesh, strains, **where: compress_finite(
-        mesh, material, strains, belt_stiffness=belt, tension_band=band, **where)
+    if fem:
+        from .fem import compress_fem
+        return lambda poly, size, strains, **where: compress_fem(
+            *polygon_triangles(poly, size), material, strains, belt_stiffness=belt,
+            tension_band=band, **where)
+    from .finite import compress_finite
+    return lambda poly, size, strains, **where: compress_finite(
+        polygon_mesh(poly, size), material, strains, belt_stiffness=belt,
+        tension_band=band, **where)
 
 
 def select_points(law: Law, cube, points="held-out"):
