@@ -55,7 +55,7 @@ class TriangleTow:
 
     def __init__(self, xy, tri, material, belt_stiffness=0.0, tension_band=0.0):
         self.X = np.asarray(xy, float)
-        tri = np.asarray(tri, np.int64)
+        tri = np.array(tri, np.int64)             # (a copy: reordered where clockwise)
         a, b, c = (self.X[tri[:, k]] for k in range(3))
         area = 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
                       - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1]))
