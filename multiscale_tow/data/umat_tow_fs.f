@@ -111,7 +111,8 @@ C  Energy per unit reference volume (fibre a0 = local direction 1):
 C    W = E1/8 (I4-1)**2 + Wc(Jt) + mu(Jt) (x-1) + nu/2 (x-1)**2
 C      + GL/2 (I5/I4**2-1)
 C    Jt = J/sqrt(I4), x = (I1 I4 - I5)/(2 sqrt(I3 I4)), Wc' = -pc,
-C    pc = 0 and mu = mu(1) for Jt > 1. Kirchhoff stress
+C    pc = 0 and mu = mu(1) exp(mu'(1) (Jt-1)/mu(1)) for Jt > 1
+C    (mu = 0 where mu(1) = 0). Kirchhoff stress
 C    TAU = 2 (W1 b + W3 I3 1 + W4 a(x)a + W5 (a(x)ba + ba(x)a)),
 C    b = F F^T, a = F a0, Wk = dW/dIk. Complex arithmetic: the
 C    tangent is the complex-step derivative (exact to rounding).
@@ -218,6 +219,12 @@ C  TFSTAU: Kirchhoff stress TAU and energy W at (complex) F
          WC = (0.0D0, 0.0D0)
          XMU = P(5 + 3 * K)
          DMU = (0.0D0, 0.0D0)
+         IF (DBLE(XMU) .GT. 0.0D0) THEN
+C           tension: mu(1) exp(mu'(1) (Jt - 1) / mu(1)), C1 at Jt = 1
+            XMU = P(5 + 3 * K) * EXP(P(5 + 4 * K) * (XJT - 1.0D0)
+     1           / P(5 + 3 * K))
+            DMU = P(5 + 4 * K) / P(5 + 3 * K) * XMU
+         END IF
       END IF
       W = E1 / 8.0D0 * (XI4 - 1.0D0)**2 + WC + XMU * (X - 1.0D0)
      1  + XNU / 2.0D0 * (X - 1.0D0)**2 + GL / 2.0D0 * S

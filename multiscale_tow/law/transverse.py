@@ -12,7 +12,8 @@ The material (fibre direction ``a0``, unit, in the reference configuration; by d
 
 with ``Wc' = −pc``: ``pc(Jt)`` is the compaction pressure (``pc = 0`` for ``Jt ≥ 1``, a dry
 tow carries no transverse tension, ``Wc(1) = 0``), ``μ(Jt)`` the transverse shear
-modulus (held at ``μ(1)`` for ``Jt > 1``) and ν (``shear_stiffening``, a constant, 0 by
+modulus (for ``Jt > 1`` continued as ``μ(1) exp(μ'(1) (Jt − 1)/μ(1))``, the same value and
+slope at 1, or held at ``μ(1) = 0``) and ν (``shear_stiffening``, a constant, 0 by
 default) the stiffening of the transverse shear with the distortion itself: at constant
 area the shear modulus is μ + ν β (the periodic cells' pure shear,
 :mod:`multiscale_tow.law.cell_material`). pc and μ are tables: knots ``Jt_k`` descending
@@ -143,7 +144,14 @@ class TransverseMaterial:
     def _mu(self, jt):
         v, d, _ = _hermite(self.knots, self.shear, self.shear_slope, jt)
         on = np.real(jt) <= 1.0
-        return np.where(on, v, self.shear[0]), np.where(on, d, 0.0)
+        mu1, s1 = float(self.shear[0]), float(self.shear_slope[0])
+        if mu1 > 0:
+            # beyond Jt = 1 (tension) μ continues as μ(1) exp(μ'(1) (Jt − 1) / μ(1)):
+            # the same value and slope at Jt = 1, so that the stress of a distorted state
+            # has no jump there, and μ > 0 on
+            tail = mu1 * np.exp(s1 * (jt - 1.0) / mu1)
+            return np.where(on, v, tail), np.where(on, d, s1 / mu1 * tail)
+        return np.where(on, v, mu1), np.where(on, d, 0.0)
 
     def pressure_at(self, jt):
         """pc(Jt) [stress]: the compaction pressure (0 for Jt ≥ 1)."""

@@ -187,6 +187,28 @@ def test_pure_shear_of_a_stiffened_material_is_its_form(stiffened):
                                rtol=1e-12)
 
 
+def test_a_distorted_state_has_no_stress_jump_where_it_crosses_jt_one(stiffened):
+    """μ continues beyond Jt = 1 with its value and slope there, so the stress of a
+    distorted state (β > 0) is continuous in Jt, and its slope too: the stress across
+    Jt = 1 ± δ is its linear interpolation to O(δ²)."""
+    from dataclasses import replace
+    t = stiffened.knots
+    mu0 = float(stiffened.shear[0])
+    m = replace(stiffened, shear=mu0 * (1 + 3 * (1 - t)), shear_slope=np.full(t.size, -3 * mu0))
+    a = 1.2                                           # distortion: l2 / l3 = a²
+    def sig(jt):
+        r = np.sqrt(jt)
+        return m.cauchy(np.diag([1.0, r * a, r / a]))
+    d = 1e-5
+    lo, mid, hi = sig(1 - d), sig(1.0), sig(1 + d)
+    scale = np.abs(mid).max()
+    assert np.abs(hi - lo).max() < 1e-3 * scale       # no jump (it was μ'(1) β-sized)
+    mu1, s1 = float(m.shear[0]), float(m.shear_slope[0])
+    assert m.shear_at(1.1) == pytest.approx(mu1 * np.exp(s1 * 0.1 / mu1), rel=1e-12)
+    # the tension side's μ keeps the exact derivative (the energy's stress, above)
+    np.testing.assert_allclose(m._mu(np.array([1.0 + 1e-12]))[1], s1, rtol=1e-6)
+
+
 def test_a_negative_shear_stiffening_is_refused(material):
     from dataclasses import replace
     with pytest.raises(ValueError, match="shear_stiffening"):
@@ -280,10 +302,12 @@ def vumat(tmp_path_factory, material):
 
 
 def shears():
-    """Transverse pure shear at constant area, and with compaction."""
+    """Transverse pure shear at constant area, with compaction, and with a transverse
+    expansion (Jt = 1.02: the material's tension side)."""
     lam = np.linspace(0.98, 0.8, 6)
     return ([np.diag([1.0, 1.0 / x, x]) for x in lam]
-            + [np.diag([1.0, 1.0 / x ** 0.5, x]) for x in lam])
+            + [np.diag([1.0, 1.0 / x ** 0.5, x]) for x in lam]
+            + [np.diag([1.0, 1.02 / x, x]) for x in lam])
 
 
 def polar(F):

@@ -75,7 +75,10 @@ def test_free_sides_give_the_materials_uniaxial_stress_state():
 
 def test_a_belt_holds_a_free_tow_in_and_stiffens_it():
     m = stiffened()
-    xy, tri = rectangle(size=0.25)
+    # (a sloped top: nodes reach the plate one by one, and triangles at the free side
+    # cross Jt = 1 while distorted, where the material's stress must not jump)
+    xy, tri = polygon_triangles(np.array([[0.0, 0.0], [3.0, 0.0], [2.6, 0.7], [1.5, 1.0],
+                                          [0.0, 1.0]]), 0.25)
     eps = np.linspace(0.0, 0.1, 6)
     free = compress_fem(xy, tri, m, eps)
     belt = compress_fem(xy, tri, m, eps, belt_stiffness=2e4)
