@@ -167,6 +167,13 @@ def _band_energy(F, a0, slope, band):
                      + 0.5 * band * np.maximum(x - band, 0.0))
 
 
+def _converged(g, free, tolerance, scale):
+    """The free residual is below ``tolerance`` of the largest force (the plate's
+    reaction included) or below the round-off ``scale``."""
+    res = float(np.abs(g[free]).max(initial=0.0))
+    return res <= tolerance * float(np.abs(g).max()) or res <= scale
+
+
 def _newton(tow, u, fixed, plate, top, tolerance, max_iterations, scale):
     """Minimise the energy over the free dofs from ``u`` (in place): (converged,
     iterations). A step stops where a free node reaches the plate ``top``; the node
@@ -177,8 +184,7 @@ def _newton(tow, u, fixed, plate, top, tolerance, max_iterations, scale):
         free = ~fixed
         g, K = tow.gradient_and_hessian(u)
         gf = g[free]
-        res = float(np.abs(gf).max(initial=0.0))
-        if res <= tolerance * float(np.abs(g).max()) or res <= scale:
+        if _converged(g, free, tolerance, scale):
             return True, it - 1
         Kf = K[free][:, free].toarray()
         kmax = float(np.abs(np.diag(Kf)).max())
@@ -225,8 +231,7 @@ def _newton(tow, u, fixed, plate, top, tolerance, max_iterations, scale):
             u[1::2][hit] = top - tow.X[hit, 1]
             e = tow.energy(u)
     g, _ = tow.gradient_and_hessian(u, hessian=False)
-    res = float(np.abs(g[~fixed]).max(initial=0.0))
-    return res <= tolerance * float(np.abs(g).max()) or res <= scale, max_iterations
+    return _converged(g, ~fixed, tolerance, scale), max_iterations
 
 
 def _solve_at(tow, u, plate, top, wall, tolerance, max_iterations, scale, loops=30):
