@@ -93,11 +93,17 @@ def _fit(args):
     from .describe import fit_counts, percent, support_text
     from .law.fit import fit
     cube = open_cube(args.cube)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        law = fit(cube, model=args.model, target=args.target,
-                  exclude_unstable=args.exclude_unstable,
-                  include_irreproducible=args.include_irreproducible)
+    if args.uniaxial_cells or args.pure_shear_cells:
+        law = _fit_cells(args, cube)
+    else:
+        if args.shear_degree is not None:
+            raise Refused("--shear-degree is the material from cells' option: give "
+                          "--uniaxial-cells too")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            law = fit(cube, model=args.model, target=args.target or "pressure",
+                      exclude_unstable=args.exclude_unstable,
+                      include_irreproducible=args.include_irreproducible)
     law.to_json(args.output)
     print("fit: " + fit_counts(law, args.exclude_unstable, args.include_irreproducible),
           file=sys.stderr)
@@ -117,6 +123,9 @@ def _fit(args):
               "pointwise ones (which choose the law) to p_micro; " + local, file=sys.stderr)
     if support_text(law):
         print("fit: " + support_text(law), file=sys.stderr)
+    from .law.cell_material import material_text
+    if material_text(law):
+        print("fit: " + material_text(law), file=sys.stderr)
     print(f"fit: law {law.model} ({law.target}), monotone: {law.monotone}; wrote {args.output}",
           file=sys.stderr)
     if args.plots:
@@ -124,6 +133,28 @@ def _fit(args):
         for p in law_figures(law, cube, args.plots):
             print(f"fit: plot {p}", file=sys.stderr)
     return 0
+
+
+def _fit_cells(args, cube):
+    """``fit --uniaxial-cells``: the compaction law of the biaxial cells carrying the
+    material identified from cells."""
+    import warnings
+    from .law.cell_material import SHEAR_DEGREE, fit_material
+    if not args.uniaxial_cells:
+        raise Refused("--pure-shear-cells completes the material of --uniaxial-cells: "
+                      "give both (with the biaxial cells' cube as CUBE.nc)")
+    if args.target not in (None, "core"):
+        raise Refused(f"--target {args.target}: the material from cells is fitted with the "
+                      "biaxial cells' compaction (target core); leave --target out")
+    if args.exclude_unstable or args.include_irreproducible:
+        raise Refused("--exclude-unstable and --include-irreproducible are options of a "
+                      "plate-compression fit, not of the material from cells")
+    degree = SHEAR_DEGREE if args.shear_degree is None else args.shear_degree
+    uniaxial = open_cube(args.uniaxial_cells)
+    pure = open_cube(args.pure_shear_cells) if args.pure_shear_cells else None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return fit_material(cube, uniaxial, pure, degree, model=args.model)
 
 
 def _check(args):
@@ -141,7 +172,11 @@ def _check(args):
         from .plots import check_figures
         for p in check_figures(ds, args.plots):
             print(f"check: plot {p}", file=sys.stderr)
-    if not args.identify and ds.attrs.get("lateral") == "free":
+    if "material" in ds.attrs:
+        print(f"check: the material {ds.attrs['material']}: {ds.attrs['held_out_points']}; "
+              f"compared to strain {ds.attrs['strain_max_checked']:.4g} "
+              f"({ds.attrs['strain_limit']})", file=sys.stderr)
+    elif not args.identify and ds.attrs.get("lateral") == "free":
         print("check: free sides: the core law alone can miss the whole tow's force "
               "(28-44 % on free random wavy tows); --identify identifies the meso "
               "material on the fitting points first (run does)", file=sys.stderr)
@@ -328,7 +363,7 @@ def _add_fit(sub):
     p.add_argument("--model", default=None,
                    choices=["power", "exponential", "toll", "spline", "monotone_spline"],
                    help="fit this model only (default: the best by CV error)")
-    p.add_argument("--target", default="pressure",
+    p.add_argument("--target", default=None,
                    choices=["pressure", "stress", "core", "cell_shear", "cell_pure_shear"],
                    help="pressure = plate force / initial width (default); stress = "
                         "Love-Weber -stress_yy of the tow; core = Love-Weber -stress_yy "
@@ -337,6 +372,19 @@ def _add_fit(sub):
                         "modulus of a periodic cell in uniaxial strain; "
                         "cell_pure_shear = the deviator sxx - syy of a periodic cell in "
                         "pure shear")
+    p.add_argument("--uniaxial-cells", default=None, metavar="CUBE.nc",
+                   help="fit the transverse material identified from periodic cells: "
+                        "CUBE.nc is the biaxial cells' cube (its compaction, target "
+                        "core), this one the uniaxial cells' (their shear, target "
+                        "cell_shear); the law file carries the whole material "
+                        "(transverse_material), which export and check then use")
+    p.add_argument("--pure-shear-cells", default=None, metavar="CUBE.nc",
+                   help="with --uniaxial-cells: the pure-shear cells' cube (target "
+                        "cell_pure_shear), which gives the material its shear at constant "
+                        "area (mu(1) and the stiffening nu; without it mu(1) = 0)")
+    p.add_argument("--shear-degree", type=int, default=None, metavar="N",
+                   help="with --pure-shear-cells: the degree of mu(Jt) - mu(1) in 1 - Jt "
+                        "(default 2)")
     p.add_argument("--exclude-unstable", action="store_true",
                    help="leave out points whose tangent was indefinite")
     p.add_argument("--include-irreproducible", action="store_true",

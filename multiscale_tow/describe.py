@@ -116,6 +116,9 @@ def describe_law(law, path=""):
     else:
         lines.append("scatter: none (no replicates in the cube)")
     lines.append(f"monotone: {law.monotone}")
+    from .law.cell_material import material_text
+    if material_text(law):
+        lines.append(material_text(law))
     prov = law.provenance or {}
     if prov.get("contact_law") != "wavy":
         lines.append("contacts: rigid-disc contacts: no fibre bending, expected far "

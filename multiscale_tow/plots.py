@@ -468,7 +468,8 @@ def check_figures(check, outdir, cube=None) -> list[Path]:
         ax.set_xlabel("transverse strain [%]")
     ax.set_ylabel(("pressure F / W " + unit) if width is not None
                   else "plate force " + unit)
-    ax.set_title("meso (lines, fitted law) vs micro (dots: mean; band: ±1 std over the "
+    what = "material from cells" if "material" in check.attrs else "fitted law"
+    ax.set_title(f"meso (lines, {what}) vs micro (dots: mean; band: ±1 std over the "
                  "replicates)", fontsize=8.5)
     ax.grid(alpha=0.3)
     ax.grid(alpha=0.1, which="minor")

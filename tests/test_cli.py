@@ -203,7 +203,7 @@ def test_fit_prints_counts_that_add_up(tmp_path, capsys):
 def test_describe_law_and_check(law_file, tmp_path, capsys):
     assert main(["describe", str(law_file)]) == 0
     out = capsys.readouterr().out
-    for words in ("schema_version 1", "model: toll", "target: pressure", "validity: strain",
+    for words in ("schema_version 2", "model: toll", "target: pressure", "validity: strain",
                   "cross-validation", "scatter: none", "provenance:", "rigid-disc contacts"):
         assert words in out, words
     d = json.loads(law_file.read_text())
@@ -360,3 +360,20 @@ def test_impossible_levels_and_string_factors_are_refused_before_any_work(
              f"factor {name!r} has string levels", "one cube per level",
              out=tmp_path / "l.json")
     assert xr.open_dataset(path)[name].dtype.kind in "US"
+
+
+def test_a_law_file_of_schema_version_1_is_still_read(law_file, tmp_path):
+    """A law written before the material from cells (version 1, no
+    ``transverse_material``) reads as the same law."""
+    from multiscale_tow.law.law import Law
+    d = json.loads(law_file.read_text())
+    assert d.pop("transverse_material", "absent") is None
+    d["schema_version"] = 1
+    old = tmp_path / "v1.json"
+    old.write_text(json.dumps(d))
+    a, b = Law.from_json(law_file), Law.from_json(old)
+    assert not b.transverse_material
+    at = {n: a.validity[n]["min"] for n in a.regressors.names}
+    np.testing.assert_array_equal(a.stress(np.linspace(0, 0.04, 5), **at),
+                                  b.stress(np.linspace(0, 0.04, 5), **at))
+    assert main(["describe", str(old)]) == 0

@@ -40,7 +40,9 @@ from .data import cell_loading, stack_points
 from .law import LawError
 
 __all__ = ["material_from_cells", "shear_from_cells", "check_cells",
-           "tangent_eigenvalues", "cell_gradient", "RELATIVE_FLOOR", "SHEAR_DEGREE"]
+           "tangent_eigenvalues", "cell_gradient", "material_law", "law_material",
+           "fit_material", "material_text",
+           "RELATIVE_FLOOR", "SHEAR_DEGREE"]
 
 #: a relative error is not reported where the micro stress is below this fraction of
 #: its curve's largest magnitude (the error of a near-zero stress is no measure)
@@ -289,6 +291,136 @@ def shear_from_cells(shear_law, at_u, pure_shear_law, at_s, jt_min, points=33,
     return {"mu0": mu0, "nu": nu, "coefficients": [float(c) for c in coef],
             "degree": int(degree), "pure_shear_residual": res_s,
             "uniaxial_residual": res_u, "mu": mu, "dmu": dmu}
+
+
+def material_law(compaction_law, shear_law, pure_shear_law=None, shear_degree=SHEAR_DEGREE):
+    """The compaction law of the biaxial cells carrying the whole material identified
+    from cells: a copy of ``compaction_law`` whose ``transverse_material`` holds the
+    shear laws (as law files hold them), the form (``"three cells"`` with a pure-shear
+    law, else ``"two laws"``), ``shear_degree``, and ``tangent``: the check of the
+    material's Jaumann tangent (:func:`tangent_eigenvalues`, the three cell paths to
+    the tables' end) at the corners and the centre of the factors' common validity.
+    ``tangent["positive_definite"]`` is whether it is positive definite at every one of
+    those strains and points; a material whose tangent is not is still written, and
+    says so. The law file of this law (``schema_version`` 2) is all a forming export or
+    the continuum check needs: ``TransverseMaterial.from_law`` of it is the cells'
+    material (:func:`law_material`)."""
+    import dataclasses
+    pairs = [(compaction_law, "core", "compaction_law"), (shear_law, "cell_shear", "shear_law")]
+    if pure_shear_law is not None:
+        pairs.append((pure_shear_law, "cell_pure_shear", "pure_shear_law"))
+    for law, want, name in pairs:
+        if law.target != want:
+            raise LawError(f"{name} has target {law.target!r}; a law of target {want!r} is "
+                           "needed (fit it with target=" + repr(want) + ")")
+    if compaction_law.transverse_material:
+        raise LawError("compaction_law already carries a material from cells")
+    degree = int(shear_degree)
+    if degree < 1:
+        raise LawError(f"shear_degree {shear_degree!r}: a degree of at least 1 is needed")
+    carried = {"source": "periodic cells",
+               "form": "three cells" if pure_shear_law is not None else "two laws",
+               "shear_law": shear_law.to_dict(),
+               "pure_shear_law": None if pure_shear_law is None else pure_shear_law.to_dict(),
+               "shear_degree": degree}
+    law = dataclasses.replace(compaction_law, transverse_material=carried)
+    carried["tangent"] = _tangent_check(law, [law for law, _, _ in pairs])
+    return law
+
+
+def fit_material(biaxial, uniaxial, pure_shear=None, shear_degree=SHEAR_DEGREE, model=None):
+    """The law of :func:`material_law` fitted to cell cubes: target ``"core"`` on the
+    biaxial cells' cube (``model`` or the choice of the fit), ``"cell_shear"`` on the
+    uniaxial cells' and ``"cell_pure_shear"`` on the pure-shear cells' (each the
+    fit's choice of model); a :class:`LawError` names a cube of the wrong loading."""
+    from .fit import fit
+    lateral, path = cell_loading(biaxial)
+    if (lateral, path) != ("periodic", "biaxial"):
+        raise LawError("the compaction of the material from cells is fitted to a cube of "
+                       "periodic cells on the biaxial path (loading.lateral = 'periodic', "
+                       f"loading.path = 'biaxial'); this cube's base scene has "
+                       f"loading.lateral = {lateral!r}, loading.path = {path!r}")
+    compaction = fit(biaxial, model=model, target="core")
+    shear = fit(uniaxial, target="cell_shear")
+    pure = None if pure_shear is None else fit(pure_shear, target="cell_pure_shear")
+    return material_law(compaction, shear, pure, shear_degree)
+
+
+def material_text(law):
+    """One line on the material a law carries ('' for a plate-compression law)."""
+    carried = law.transverse_material
+    if not carried:
+        return ""
+    t = carried.get("tangent") or {}
+    pts = t.get("points") or []
+    bad = [p for p in pts if not p["positive_definite"]]
+    shear = carried["shear_law"]
+    pure = carried.get("pure_shear_law")
+    text = (f"transverse material from {carried.get('source', 'periodic cells')} "
+            f"({carried.get('form')}): shear law {shear.get('model')} (cell_shear)"
+            + (f", pure-shear law {pure.get('model')} (cell_pure_shear)" if pure else "")
+            + f", mu(Jt) degree {carried.get('shear_degree')}; ")
+    if not pts:
+        return text + "tangent not checked"
+    if not bad:
+        return text + (f"tangent positive definite on the 3 cell paths at all {len(pts)} "
+                       "points checked (the corners and the centre of the validity)")
+    where = "; ".join(", ".join(f"{k} {v:g}" for k, v in p["at"].items()) + " ("
+                      + ", ".join(p["paths_not_positive_definite"]) + ")" for p in bad)
+    return text + (f"tangent NOT positive definite at {len(bad)} of {len(pts)} points "
+                   f"checked: {where}")
+
+
+def law_material(law, at, units="SI", axial_modulus=None, longitudinal_shear=None,
+                 points=33, extrapolate=False, defaults=None):
+    """The :class:`~multiscale_tow.law.transverse.TransverseMaterial` that a law made
+    by :func:`material_law` carries, at the design point ``at``."""
+    carried = law.transverse_material
+    if not carried:
+        raise LawError("the law carries no material from cells (a plate-compression law: "
+                       "TransverseMaterial.from_law builds its calibrated material)")
+    from .law import Law
+    shear = Law.from_dict(carried["shear_law"])
+    pure = carried.get("pure_shear_law")
+    return material_from_cells(law, shear, at, units, axial_modulus, longitudinal_shear,
+                               points, extrapolate, defaults,
+                               None if pure is None else Law.from_dict(pure),
+                               int(carried.get("shear_degree", SHEAR_DEGREE)))
+
+
+def _validity_points(laws):
+    """The corners and the centre of the factors' common validity (their intersection)."""
+    import itertools
+    names = sorted(set().union(*(law.regressors.names for law in laws)))
+    ranges = []
+    for n in names:
+        lo = max(float(law.validity[n]["min"]) for law in laws if n in law.validity)
+        hi = min(float(law.validity[n]["max"]) for law in laws if n in law.validity)
+        if lo > hi:
+            raise LawError(f"the cell laws' validities of {n!r} do not overlap")
+        ranges.append((lo, hi))
+    corners = [dict(zip(names, c)) for c in itertools.product(*ranges)]
+    return corners + ([{n: 0.5 * (lo + hi) for n, (lo, hi) in zip(names, ranges)}]
+                      if names else [])
+
+
+def _tangent_check(law, laws):
+    rows = []
+    for at in _validity_points(laws) or [{}]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ev = tangent_eigenvalues(law_material(law, at, defaults="middle"))
+        rows.append({"at": {k: float(v) for k, v in at.items()},
+                     "positive_definite": bool(ev.positive_definite.all()),
+                     "smallest_eigenvalue_Pa": float(ev.eigenvalue_min.min()),
+                     "paths_not_positive_definite": [
+                         str(p) for p in ev.path.values
+                         if not bool(ev.positive_definite.sel(path=p).all())]})
+    return {"positive_definite": all(r["positive_definite"] for r in rows),
+            "checked": "the symmetric part of the Jaumann tangent on the uniaxial, "
+                       "biaxial and pure-shear paths, 25 strains each to the tables' "
+                       "end, at the corners and the centre of the factors' validity",
+            "points": rows}
 
 
 def tangent_eigenvalues(material, strain_max=None, points=25):

@@ -6,7 +6,12 @@ regression, ``log θ_k = c_k0 + Σ_j c_kj g_j(f_j)``, with ``g_j = log f_j`` for
 factors (a power law in each factor) and the standardised value otherwise
 (:class:`Regressors`); a spline law regresses log p at strain knots instead and joins
 them by PCHIP (:func:`knot_values`). ``Law.to_dict`` is the JSON layout of a law file
-(``schema_version`` 1); ``Law.from_dict`` reads it back.
+(``schema_version`` 2); ``Law.from_dict`` reads it back, and reads versions 0 and 1.
+
+Version 2 added ``transverse_material``: null for a plate-compression law, and for the
+compaction law of periodic cells the shear laws that complete the finite-strain
+transverse material identified from cells, with the check of its tangent
+(:func:`multiscale_tow.law.cell_material.material_law`).
 """
 from __future__ import annotations
 
@@ -21,8 +26,10 @@ from scipy.interpolate import PchipInterpolator
 from .models import MODELS
 
 __all__ = ["Law", "LawError", "ValidityWarning", "Regressors", "ALL_MODELS", "SPLINES",
-           "knot_values"]
+           "knot_values", "SCHEMA_VERSION"]
 
+#: the layout ``Law.to_dict`` writes (2: ``transverse_material`` added)
+SCHEMA_VERSION = 2
 SPLINE = "spline"
 #: the spline of log-linear regressions of the *increments* of p between the knots:
 #: rising at every factor value by construction (their sum through PCHIP)
@@ -130,6 +137,9 @@ class Law:
     rupture: dict = field(default_factory=dict)   # regression of the coating rupture strain
     scatter: dict = field(default_factory=dict)   # seed-to-seed scatter (replicate cubes)
     support: dict = field(default_factory=dict)   # what the fitted points support, and need
+    #: the material identified from periodic cells, of which this law is the compaction
+    #: part (``cell_material.material_law``); empty for a plate-compression law
+    transverse_material: dict = field(default_factory=dict)
 
     # evaluation ---------------------------------------------------------------------
     def _check(self, strain, factors, strict):
@@ -202,10 +212,10 @@ class Law:
 
     # JSON -------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """The law as JSON-ready data; ``schema_version`` 1 is this layout."""
+        """The law as JSON-ready data; ``schema_version`` 2 is this layout."""
         names, cols, coef, se = self.parameter_table()
         return {
-            "schema_version": 1,
+            "schema_version": SCHEMA_VERSION,
             "model": self.model,
             "target": self.target,
             "formula": (MODELS[self.model].formula if self.model in MODELS else
@@ -227,6 +237,7 @@ class Law:
             "rupture": self.rupture,
             "scatter": self.scatter,
             "support": self.support,
+            "transverse_material": self.transverse_material or None,
         }
 
     def to_json(self, path=None):
@@ -239,9 +250,9 @@ class Law:
     @classmethod
     def from_dict(cls, d):
         version = d.get("schema_version", 0)     # 0: written before the key existed
-        if not isinstance(version, int) or version > 1:
+        if not isinstance(version, int) or version > SCHEMA_VERSION:
             raise LawError(f"schema_version {version!r}: this multiscale_tow reads law files "
-                           "up to version 1 (upgrade multiscale_tow)")
+                           f"up to version {SCHEMA_VERSION} (upgrade multiscale_tow)")
         missing = {"model", "parameters", "covariance", "validity", "cross_validation",
                    "held_out", "provenance"} - set(d)
         if missing:
@@ -256,7 +267,8 @@ class Law:
                    provenance=d["provenance"], lateral=d.get("lateral", {}),
                    excluded=d.get("excluded", {}), vf0=d.get("vf0", {}),
                    monotone=d.get("monotone", True), rupture=d.get("rupture", {}),
-                   scatter=d.get("scatter", {}) or {}, support=d.get("support", {}) or {})
+                   scatter=d.get("scatter", {}) or {}, support=d.get("support", {}) or {},
+                   transverse_material=d.get("transverse_material") or {})
 
     @classmethod
     def from_json(cls, text_or_path):

@@ -299,9 +299,22 @@ class TransverseMaterial:
         compaction (``dpc/dJt ≤ 0`` at the knots), else an ``ExportError`` says where.
         Knots: the spline laws' own strain knots (the Hermite table is then the law's
         PCHIP exactly), else ``points`` knots evenly from Jt = 1 to 1 − ε_max.
-        Stresses in ``units`` (``law.export.UNITS``)."""
+        Stresses in ``units`` (``law.export.UNITS``).
+
+        A law that carries the material identified from periodic cells
+        (``law.transverse_material``, :func:`.cell_material.material_law`) gives that
+        material instead, with none of the assumptions above but E1 and GL
+        (:func:`.cell_material.law_material`)."""
         from .export import ExportError, check_at, unit_system as _units
         from .law import MESO_SHEAR_RATIO, SPLINES, ValidityWarning
+        if law.transverse_material:
+            if shear_ratio is not None:
+                raise ExportError("the law carries the material identified from periodic "
+                                  "cells, whose shear modulus is measured: a shear ratio "
+                                  "does not apply to it (leave --shear-ratio out)")
+            from .cell_material import law_material
+            return law_material(law, at, units, axial_modulus, longitudinal_shear, points,
+                                extrapolate, defaults)
         scale, sname, _ = _units(units)
         at, notes = check_at(law, at, extrapolate, None, defaults)
         emax = float(law.validity["strain"]["max"])

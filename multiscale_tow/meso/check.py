@@ -22,7 +22,7 @@ import xarray as xr
 from ..law.law import Law
 from ..scene import Scene
 from ..sweep.design import apply_factors
-from .design_points import CheckError, micro_mean, select_points
+from .design_points import CheckError, meso_for_scene, micro_mean, select_points
 from .identify import identified_factor, identify, meso_at, tow_aspect
 
 __all__ = ["check", "error_text", "identification_text", "summary_table"]
@@ -39,12 +39,23 @@ def check(law: Law, cube, points="held-out", *, cells_per_thickness=8, shear_rat
     """Meso vs micro at the chosen design points; a dataset with per-point errors.
 
     ``points``: ``"held-out"`` (the points the law records as never fitted), ``"all"``,
-    or an integer K (the first K held-out points). ``identify_material``: the meso
+    or an integer K (the first K held-out points). A law that carries the material
+    identified from periodic cells (``law.transverse_material``) was fitted on no tow:
+    every point of ``cube`` is held out, and the meso model is the energy model of
+    linear triangles at finite strain (``meso_for_scene(..., finite=True, fem=True)``)
+    with that material alone (:func:`_check_cells_material`). ``identify_material``: the meso
     material is the law times the factor :func:`identify` finds through the meso model
     on the fitting points (free-sided tows; a die needs none: there the meso model
     carries the law exactly).
     """
     base = _checkable_scene(law, cube, identify_material)
+    if law.transverse_material:
+        if identify_material:
+            raise CheckError("--identify: the law carries the material identified from "
+                             "periodic cells, which is checked alone, with no whole-tow "
+                             "factor; check without --identify")
+        return _check_cells_material(law, cube, base, points, cells_per_thickness,
+                                     shear_ratio, lateral_stiffness_ratio, progress)
     stacked, names, chosen, held = select_points(law, cube, points)
     strains = cube.strain.values.astype(float)
     ident = None
@@ -100,10 +111,131 @@ def _checkable_scene(law: Law, cube, identify_material) -> Scene:
     return base
 
 
-def _solve_points(law, base, stacked, chosen, strains, factors, progress, **options):
+def _check_cells_material(law, cube, base, points, cells_per_thickness, shear_ratio,
+                          lateral_stiffness_ratio, progress):
+    """The check of the material from cells: at every point of ``cube`` (all held out:
+    no tow is in the material's fit), or the first K, the material at the tow's own
+    values of the material's factors (a factor of the design, or of its base scene),
+    in the finite-strain energy model, against the replicate means."""
+    import dataclasses
+    if shear_ratio is not None or lateral_stiffness_ratio is not None:
+        raise CheckError("the law carries the material identified from periodic cells: "
+                         "its shear is measured, a meso shear or lateral stiffness ratio "
+                         "does not apply (leave --shear-ratio out)")
+    which = "all" if points in ("held-out", "all") else points
+    unfitted = dataclasses.replace(law, held_out=[])
+    # the material's tables end at its validity's Jt: a tow is compared up to the plate
+    # strain whose uniaxial strain reaches it (a free tow spreads, its Jt stays above)
+    stacked, _, every, _ = select_points(unfitted, cube, "all")
+    jt_min = max(float(_cells_material_at(law, apply_factors(base, f)).knots[-1])
+                 for _, f in every)
+    limit = 1.0 - jt_min
+    keep = cube.strain.values <= limit + 1e-12
+    if keep.sum() < 2:
+        raise CheckError(f"the material from cells is valid to Jt {jt_min:.4g}, a uniaxial "
+                         f"strain of {limit:.4g}: the cube has no strain > 0 within it")
+    cube = cube.isel(strain=np.flatnonzero(keep))
+    if which == "all":
+        stacked, names, chosen, _ = select_points(unfitted, cube, "all")
+    else:
+        try:
+            k = int(which)
+        except (TypeError, ValueError):
+            raise CheckError(f"--points {points!r}: give 'held-out', 'all' or a number K") from None
+        if k < 1:
+            raise CheckError(f"--points {k}: K must be at least 1")
+        stacked, names, chosen, _ = select_points(unfitted, cube, "all")
+        chosen = chosen[:k]
+    held = [tuple(f.values()) for _, f in chosen]
+    strains = cube.strain.values.astype(float)
+    materials = [_cells_material_at(law, apply_factors(base, f)) for _, f in chosen]
+
+    def solve_one(k, f):
+        ds = meso_for_scene(apply_factors(base, f), materials[k], strains,
+                            cells_per_thickness=cells_per_thickness, finite=True, fem=True)
+        ds.attrs["cells"] = ds.attrs["triangles"]
+        return ds, materials[k]
+
+    solved, mat = _solve_points(law, base, stacked, chosen, strains, None, progress,
+                                solve_one=solve_one)
+    errors = _errors(solved, [len(rows) for rows, _ in chosen])
+    ones = np.ones((len(chosen), strains.size))
+    data = _variables(solved, errors, chosen, strains, None, ones)
+    data["shear_modulus_jt1"] = ("point", np.array([float(m.shear[0]) for m in materials]),
+                                 {"units": "Pa", "long_name": "the material's transverse "
+                                  "shear modulus mu at Jt = 1"})
+    data["shear_stiffening"] = ("point", np.array([float(m.shear_stiffening)
+                                                   for m in materials]),
+                                {"units": "Pa", "long_name": "the material's shear "
+                                 "stiffening nu"})
+    for key in ("material_factor", "material_factor_aspect_exponent", "point_material_factor"):
+        data.pop(key)
+    coords = _coordinates(names, chosen, held, strains)
+    attrs = _attributes(law, base, str(points), errors, None, None,
+                        cells_per_thickness=cells_per_thickness)
+    carried = law.transverse_material
+    attrs.update(
+        title="multiscale_tow check: meso (the material from periodic cells) vs micro",
+        material="identified from periodic cells (" + str(carried.get("form")) + "), "
+                 "no whole-tow factor",
+        meso_model="plane-strain linear triangles (P1), finite strain, energy minimisation "
+                   "(meso.fem)",
+        held_out_points="all: no tow is in the material's fit (periodic cells)",
+        compared="plate force and width of the whole tow; the material is fitted to "
+                 "periodic cells only, so every design point is held out",
+        tangent_positive_definite=int(bool((carried.get("tangent") or {}).get(
+            "positive_definite", False))),
+        strain_max_checked=float(strains[-1]),
+        strain_limit="the material's validity: Jt down to "
+                     f"{jt_min:.6g}, a uniaxial strain of {limit:.6g}")
+    for key in ("shear_ratio", "lateral_ratio", "lateral_stiffness_ratio"):
+        attrs.pop(key)
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _cells_material_at(law, scene):
+    """The material from cells at a tow's scene: each factor of the material (a
+    shorthand of the design or a scene key) at the scene's value; a
+    :class:`CheckError` where the tow lies outside the material's validity."""
+    from ..law.export import ExportError
+    from ..law.transverse import TransverseMaterial
+    from ..sweep.design import SHORTHANDS
+    at = {}
+    for name in _material_factors(law):
+        key = SHORTHANDS[name][0] if name in SHORTHANDS else name
+        if key is None:
+            raise CheckError(f"the material from cells depends on {name!r}, a property of "
+                             "a tow's shape, not of its material")
+        obj = scene
+        try:
+            for part in key.split("."):
+                obj = getattr(obj, part)
+        except AttributeError:
+            raise CheckError(f"the material from cells depends on {name!r}, which a tow's "
+                             "scene does not have") from None
+        at[name] = float(obj)
+    try:
+        return TransverseMaterial.from_law(law, at)
+    except ExportError as exc:
+        raise CheckError(f"the tow at {at} is outside the material from cells: {exc}") from None
+
+
+def _material_factors(law):
+    """The factors the material from cells depends on (its three laws')."""
+    from ..law.law import Law
+    carried = law.transverse_material
+    laws = [law, Law.from_dict(carried["shear_law"])]
+    if carried.get("pure_shear_law"):
+        laws.append(Law.from_dict(carried["pure_shear_law"]))
+    return sorted(set().union(*(x.regressors.names for x in laws)))
+
+
+def _solve_points(law, base, stacked, chosen, strains, factors, progress, solve_one=None,
+                  **options):
     """The meso solve at every checked point (times the identified factor of
-    ``factors``, when given), beside the replicate mean of its micro results: a dict
-    of per-point arrays, and the material of the last point."""
+    ``factors``, when given; ``solve_one(k, factors)`` instead where given), beside the
+    replicate mean of its micro results: a dict of per-point arrays, and the material
+    of the last point."""
     n, m = len(chosen), strains.size
     F_mi, F_me = np.full((n, m), np.nan), np.full((n, m), np.nan)
     W_mi, W_me, C_me = (np.full((n, m), np.nan) for _ in range(3))
@@ -112,7 +244,8 @@ def _solve_points(law, base, stacked, chosen, strains, factors, progress, **opti
     F_sd = np.full((n, m), np.nan)
     for k, (rows, f) in enumerate(chosen):
         t0 = time.perf_counter()
-        ds, mat = meso_at(law, base, f, strains, factors[k], **options)
+        ds, mat = (solve_one(k, f) if solve_one is not None else
+                   meso_at(law, base, f, strains, factors[k], **options))
         # the law stands for the ensemble: the micro force is the mean of the replicates
         F_mi[k], W_mi[k], F_sd[k] = micro_mean(stacked, rows)
         F_me[k], W_me[k], C_me[k] = ds.force.values, ds.width.values, ds.contact_width.values
@@ -229,8 +362,9 @@ def _attributes(law, base, points, errors, mat, ident, *, cells_per_thickness):
         "points": str(points), "points_checked": n, "meso_failed": failed,
         "law_model": law.model, "law_target": law.target,
         "cells_per_thickness": cells_per_thickness,
-        "shear_ratio": float(mat.shear_ratio), "lateral_ratio": float(mat.lateral_ratio),
-        "lateral_stiffness_ratio": float(mat.lateral_stiffness_ratio),
+        "shear_ratio": float(getattr(mat, "shear_ratio", np.nan)),
+        "lateral_ratio": float(getattr(mat, "lateral_ratio", np.nan)),
+        "lateral_stiffness_ratio": float(getattr(mat, "lateral_stiffness_ratio", np.nan)),
         "compared": "plate force of the whole tow (not fitted); the law is fitted to the "
                     "core stress",
         "identified": int(ident is not None),

@@ -20,8 +20,9 @@ is a sum of energies, minimised at each plate position as the micro solver does:
   plate would have to pull is released), the die's wall likewise.
 
 Each plate position is solved by Newton's method on the free dofs with a shift that
-makes the Hessian positive definite (``λ`` grown tenfold until the Cholesky
-factorisation succeeds), a step stopped where a free node reaches the plate, and a
+makes the Hessian positive definite (``λ`` grown tenfold until a sparse LDLᵀ of it has
+no negative pivot: the micro solver's factoriser, qdldl with its symbolic analysis
+kept while the free set stays), a step stopped where a free node reaches the plate, and a
 backtracking line search on the energy: every accepted step lowers it. A position that
 does not converge is cut back (halved, ``max_cutbacks`` times), and then reported
 (``status`` "failed"), never returned as a number.
@@ -40,9 +41,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
+from ..micro.linalg import Factoriser
 from .finite import PlaneStrain
 
 __all__ = ["compress_fem", "TriangleTow"]
@@ -62,6 +63,7 @@ class TriangleTow:
         flip = area < 0
         tri[flip] = tri[flip][:, [0, 2, 1]]
         self.tri, self.area = tri, np.abs(area)
+        self.factoriser = Factoriser("auto")
         if np.any(self.area <= 0):
             raise ValueError("the mesh has a degenerate triangle")
         # reference shape gradients (t, 3 nodes, 2)
@@ -180,24 +182,27 @@ def _newton(tow, u, fixed, plate, top, tolerance, max_iterations, scale):
     joins the plate's active set (``plate`` and ``fixed`` updated in place)."""
     lam = 0.0
     e = tow.energy(u)
+    factor = tow.factoriser
     for it in range(1, max_iterations + 1):
         free = ~fixed
         g, K = tow.gradient_and_hessian(u)
         gf = g[free]
         if _converged(g, free, tolerance, scale):
             return True, it - 1
-        Kf = K[free][:, free].toarray()
-        kmax = float(np.abs(np.diag(Kf)).max())
+        Kf = K[free][:, free].tocsc()
+        Kf.sort_indices()
+        kmax = float(np.abs(Kf.diagonal()).max())
         for _ in range(40):
-            try:
-                c = sla.cho_factor(Kf + lam * kmax * np.eye(len(Kf)), check_finite=False)
+            # a sparse LDLᵀ (the micro solver's factoriser, its symbolic analysis kept
+            # while the free set stays): positive definite where no pivot is negative
+            solver, negative = factor(Kf, lam * kmax)
+            if solver is not None and negative == 0:
                 break
-            except np.linalg.LinAlgError:
-                lam = max(10 * lam, 1e-10)
+            lam = max(10 * lam, 1e-10)
         else:
             return False, it
         du = np.zeros_like(u)
-        du[free] = sla.cho_solve(c, -gf, check_finite=False)
+        du[free] = solver.solve(-gf)
         y = tow.X[:, 1] + u[1::2]
         dy = du[1::2]
         up = free[1::2] & (dy > 0)
@@ -273,7 +278,8 @@ def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffn
     is): without it, triangles near Jt = 1 switch between the compacted and the
     cut-off stiffness and Newton's iterates cycle.
     Returns an ``xarray.Dataset`` on ``strain``: the full tow's plate ``force`` [N/m],
-    ``width`` [m] (twice the largest x), ``converged``, ``newton_iterations``, and the
+    ``width`` [m] (twice the largest x), ``contact_width`` [m] (twice the largest x of
+    the plate's nodes), ``converged``, ``newton_iterations``, and the
     run's ``status`` ("completed" or "failed") and ``message``."""
     import xarray as xr
     t0 = time.perf_counter()
@@ -295,6 +301,7 @@ def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffn
     scale = 1e4 * np.finfo(float).eps * (k * top + tow.belt)
     force = np.full(strains.size, np.nan)
     width = np.full(strains.size, np.nan)
+    contact = np.full(strains.size, np.nan)
     conv = np.zeros(strains.size, np.int8)
     iters = np.zeros(strains.size, np.int64)
     status, message = "completed", ""
@@ -329,7 +336,9 @@ def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffn
                 break
         g, _ = tow.gradient_and_hessian(u, hessian=False)
         force[n] = 2.0 * float(-np.add.reduce(g[1::2][plate]))
-        width[n] = 2.0 * float((tow.X[:, 0] + u[0::2]).max())
+        x = tow.X[:, 0] + u[0::2]
+        width[n] = 2.0 * float(x.max())
+        contact[n] = 2.0 * float(x[plate].max(initial=0.0))
         conv[n] = 1
     attrs = {"model": "meso: plane-strain linear triangles (P1), finite strain, total "
                       "Lagrangian, energy minimisation, quarter",
@@ -340,6 +349,8 @@ def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffn
     return xr.Dataset(
         {"force": ("strain", force, {"units": "N/m", "long_name": "plate force, full tow"}),
          "width": ("strain", width, {"units": "m", "long_name": "current width, full tow"}),
+         "contact_width": ("strain", contact, {"units": "m", "long_name":
+                           "width of the plate's contact (its nodes), full tow"}),
          "converged": ("strain", conv, {"units": "1", "long_name": "strain converged"}),
          "newton_iterations": ("strain", iters, {"units": "1",
                                                  "long_name": "Newton iterations"})},

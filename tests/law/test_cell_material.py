@@ -1,5 +1,6 @@
 """The transverse material identified from periodic-cell tests: the cell_shear target,
 TransverseMaterial.from_cells and the check of the material's form on the cells."""
+import json
 import warnings
 
 import numpy as np
@@ -288,3 +289,150 @@ def test_the_study_identifies_and_checks_a_material_from_three_small_cell_sweeps
     text = capsys.readouterr().out
     assert "## pure-shear cell" in text and "## Tangent of the material" in text
     assert (tmp_path / "tow_cells.inp").exists() and (tmp_path / "check_shear.nc").exists()
+
+
+def test_a_law_file_carries_the_material_of_three_cells_and_gives_it_back(stiffened_laws,
+                                                                         tmp_path):
+    """material_law: the biaxial cells' law carries the shear laws in its file
+    (schema_version 2); TransverseMaterial.from_law of the file read back is the
+    material from_cells builds of the three laws, array for array."""
+    from multiscale_tow.law.cell_material import material_law
+    comp, shear, pure = stiffened_laws
+    law = material_law(comp, shear, pure)
+    assert not comp.transverse_material            # the law given is not changed
+    path = tmp_path / "material.json"
+    law.to_json(path)
+    d = json.loads(path.read_text())
+    assert d["schema_version"] == 2
+    assert d["transverse_material"]["form"] == "three cells"
+    assert d["transverse_material"]["shear_law"]["target"] == "cell_shear"
+    back = Law.from_json(path)
+    for ef in (200e9, 250e9, 300e9):
+        at = {"fiber_modulus": ef}
+        got = TransverseMaterial.from_law(back, at)
+        want = TransverseMaterial.from_cells(comp, shear, at, pure_shear_law=pure)
+        for name in ("knots", "pressure", "pressure_slope", "shear", "shear_slope"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+        assert got.shear_stiffening == want.shear_stiffening > 0
+    # a plate-compression law writes the key, empty, and reads as before
+    plain = json.loads(comp.to_json())
+    assert plain["schema_version"] == 2 and plain["transverse_material"] is None
+    with pytest.raises(ExportError, match="shear ratio does not apply"):
+        TransverseMaterial.from_law(back, {"fiber_modulus": 250e9}, shear_ratio=0.1)
+
+
+def stable_material(fiber_modulus=250e9):
+    """``stiffened_material`` with a compaction stiffness at Jt = 1 and less
+    stiffening: pc = A (0.5 + q + 3 q²) q, ν = B / 2; its tangent is positive definite
+    on all three cell paths (checked here on the material itself)."""
+    from dataclasses import replace
+    m = stiffened_material(fiber_modulus)
+    q = 1.0 - m.knots
+    a, b = 4e6 * fiber_modulus / 250e9, 1e6 * fiber_modulus / 250e9
+    return replace(m, pressure=a * (0.5 + q + 3 * q * q) * q,
+                   pressure_slope=-a * (0.5 + 2 * q + 9 * q * q), shear_stiffening=0.5 * b)
+
+
+def three_cell_laws(make):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return (fit(cell_cube("biaxial", 0.15, make=make), target="core"),
+                fit(cell_cube("uniaxial", 0.25, make=make), target="cell_shear"),
+                fit(cell_cube("shear", 0.25, make=make), target="cell_pure_shear"))
+
+
+def test_the_law_states_where_the_tangent_of_its_material_is_positive_definite(
+        stiffened_laws, laws):
+    """Cells of a material whose tangent is positive definite on the three paths give a
+    law that says so; cells of one that is not on pure shear (the stiffened material),
+    and the two-law form (μ(1) = 0), give laws that say where it is not."""
+    from multiscale_tow.law.cell_material import material_law, material_text
+    # the materials themselves, as the independent reference
+    assert bool(tangent_eigenvalues(stable_material()).positive_definite.all())
+    assert not bool(tangent_eigenvalues(stiffened_material()).positive_definite.sel(
+        path="shear").all())
+    good = material_law(*three_cell_laws(stable_material))
+    checked = good.transverse_material["tangent"]
+    # the fibre modulus's range: its two ends and its middle
+    assert sorted(p["at"]["fiber_modulus"] for p in checked["points"]) == [200e9, 250e9,
+                                                                           300e9]
+    assert checked["positive_definite"]
+    assert all(p["smallest_eigenvalue_Pa"] > 0 for p in checked["points"])
+    assert "tangent positive definite on the 3 cell paths at all 3 points" in \
+        material_text(good)
+    stiff = material_law(*stiffened_laws).transverse_material["tangent"]
+    assert not stiff["positive_definite"]
+    assert all("shear" in p["paths_not_positive_definite"] for p in stiff["points"])
+    two = material_law(*laws)
+    bad = two.transverse_material["tangent"]
+    # (on pure shear at every point; at Jt = 1 the compaction paths may have a zero
+    # eigenvalue too, a dry packing's)
+    assert all("shear" in p["paths_not_positive_definite"] for p in bad["points"])
+    assert "NOT positive definite at 3 of 3 points" in material_text(two)
+    with pytest.raises(LawError, match="shear_law has target 'core'"):
+        material_law(laws[0], laws[0])
+
+
+def test_fit_with_cell_cubes_writes_the_material_and_refuses_what_does_not_fit(tmp_path,
+                                                                               capsys):
+    from multiscale_tow.cli import main
+    cubes = {}
+    for path, e in (("biaxial", 0.15), ("uniaxial", 0.25), ("shear", 0.25)):
+        cubes[path] = tmp_path / f"{path}.nc"
+        cell_cube(path, e, make=stable_material).to_netcdf(cubes[path])
+    out = tmp_path / "material.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["fit", str(cubes["biaxial"]), "--uniaxial-cells", str(cubes["uniaxial"]),
+                   "--pure-shear-cells", str(cubes["shear"]), "-o", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 0 and "tangent positive definite on the 3 cell paths" in err
+    law = Law.from_json(out)
+    assert law.target == "core" and law.transverse_material["form"] == "three cells"
+    for args, words in (
+            ([str(cubes["uniaxial"]), "--uniaxial-cells", str(cubes["uniaxial"])],
+             "periodic cells on the biaxial path"),
+            ([str(cubes["biaxial"]), "--pure-shear-cells", str(cubes["shear"])],
+             "give both"),
+            ([str(cubes["biaxial"]), "--uniaxial-cells", str(cubes["shear"])],
+             "needs a cube of periodic cells on the uniaxial path"),
+            ([str(cubes["biaxial"]), "--uniaxial-cells", str(cubes["uniaxial"]),
+              "--target", "pressure"], "leave --target out"),
+            ([str(cubes["biaxial"]), "--shear-degree", "3"], "give --uniaxial-cells")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            assert main(["fit", *args, "-o", str(tmp_path / "no.json")]) == 2
+        assert words in capsys.readouterr().err
+        assert not (tmp_path / "no.json").exists()
+
+
+def test_the_forming_exports_of_a_law_file_write_the_material_it_carries(stiffened_laws,
+                                                                          tmp_path, capsys):
+    """export --format vumat / umat-fs of a law carrying the material from cells writes
+    that material's constants (those of from_cells of its three laws, NPROPS 5 + 5K);
+    the formats that write a plate-compaction curve refuse it, and nothing is written."""
+    from multiscale_tow.cli import main
+    from multiscale_tow.law.cell_material import material_law
+    comp, shear, pure = stiffened_laws
+    path = tmp_path / "material.json"
+    material_law(comp, shear, pure).to_json(path)
+    want = TransverseMaterial.from_cells(comp, shear, {"fiber_modulus": 250e9},
+                                         units="mm-s-tonne", pure_shear_law=pure)
+    for fmt in ("vumat", "umat-fs"):
+        deck = tmp_path / f"{fmt}.inp"
+        assert main(["export", str(path), "--format", fmt, "--at", "fiber_modulus=250e9",
+                     "-o", str(deck)]) == 0
+        got = read_constants(deck)["constants"]
+        assert len(got) == 5 + 5 * want.knots.size
+        assert got == pytest.approx(props(want)[0], rel=1e-15)
+    assert "from the pure-shear cell" in deck.read_text()
+    capsys.readouterr()
+    for fmt in ("lsdyna", "abaqus", "lsdyna-ti"):
+        out = tmp_path / f"{fmt}.k"
+        assert main(["export", str(path), "--format", fmt, "--at", "fiber_modulus=250e9",
+                     "-o", str(out)]) == 2
+        assert "writes a plate-compaction curve" in capsys.readouterr().err
+        assert not out.exists()
+    assert main(["export", str(path), "--format", "vumat", "--shear-ratio", "0.2", "--at",
+                 "fiber_modulus=250e9", "-o", str(tmp_path / "g.inp")]) == 2
+    assert "shear ratio does not apply" in capsys.readouterr().err

@@ -244,6 +244,11 @@ def check_options(fmt, at_list, vary=None, band=False, **options):
                           "saved by TexGen or pytexgen.SaveToXML)")
 
 
+#: the formats that write a law carrying the material from periodic cells: the table of
+#: its compaction law as it is, and the finite-strain subroutines of the material
+CELL_MATERIAL_FORMATS = ("csv", "vumat", "umat-fs")
+
+
 def export(law, fmt, path, at_list, units=None, strain_max=None, points=None, vary=None,
            band=False, extrapolate=False, defaults=None, axial_modulus=None,
            shear_ratio=None, longitudinal_shear=None, density=None, textile=None,
@@ -261,6 +266,13 @@ def export(law, fmt, path, at_list, units=None, strain_max=None, points=None, va
                   **options)
     if units is not None:
         unit_system(units)
+    if law.transverse_material and fmt not in CELL_MATERIAL_FORMATS:
+        raise ExportError(
+            f"--format {fmt}: the law carries the material identified from periodic cells, "
+            "a finite-strain material that " + " and ".join(CELL_MATERIAL_FORMATS[1:])
+            + f" write; {fmt} writes a plate-compaction curve and its calibrated material, "
+            "which the biaxial cells' compaction law is not (csv writes that law's "
+            "table as it is)")
     if fmt in FORMATS[3:]:
         from .forming import export_forming
         return export_forming(law, fmt, path, at_list, units or "mm-s-tonne", strain_max,
