@@ -178,8 +178,10 @@ def _check(args):
               f"({ds.attrs['strain_limit']})", file=sys.stderr)
     elif not args.identify and ds.attrs.get("lateral") == "free":
         print("check: free sides: the core law alone can miss the whole tow's force "
-              "(28-44 % on free random wavy tows); --identify identifies the meso "
-              "material on the fitting points first (run does)", file=sys.stderr)
+              "(28-44 % on free random wavy tows); --identify fits a factor of strain "
+              "and aspect ratio on the fitting points first (a diagnostic: it depends on "
+              "the tow's shape, so it is no material, and run does not use it)",
+              file=sys.stderr)
     if ds.attrs["meso_failed"]:
         print(f"check: {ds.attrs['meso_failed']} meso solve(s) failed: "
               + "; ".join(m for m in ds.meso_status.values if "converged" not in m),

@@ -178,21 +178,16 @@ def _continuum_check(material, cube, outdir, key, fresh):
     from .micro.result import write_netcdf
     from .plots import check_figures
     check_path = outdir / "check.nc"
-    # free sides: the core law misses the whole tow's force (measured 28-44 % on random
-    # wavy cubes), so the meso material is identified through the meso model on the
-    # fitting points first; in a die the meso model carries the law exactly
-    identify = material.target == "core"
-    check_key = dict(key, identify=identify)
-    if identify:            # an identification made another way is made again
-        from .meso.identify import IDENTIFY_REVISION
-        check_key["identify_revision"] = IDENTIFY_REVISION
+    # the material law as it is, on free sides too: the factor that `check --identify`
+    # fits on the fitting points depends on the tow's shape, so it is no material, and
+    # the main job does not use it (free sides: the core law alone is 28-44 % below the
+    # random wavy tows' force; the report says so)
+    check_key = dict(key, identify=False)
     if (not fresh and check_path.exists() and (outdir / "check.png").exists()
             and _stamp(outdir, "check") == check_key):
         _log(f"reusing {check_path}")
         return xr.open_dataset(check_path).load()
-    if identify:
-        _log("continuum check: identifying the meso material on the fitting points")
-    chk = check(material, cube, "held-out", identify_material=identify)
+    chk = check(material, cube, "held-out")
     write_netcdf(chk, check_path)
     check_figures(chk, outdir, cube=cube)
     _stamp(outdir, "check", check_key)
@@ -443,10 +438,18 @@ def _report_check(material, chk):
         outline = "outline"
     ident_text = identification_text(chk)
     if ident_text:
-        ident_text = (f" With free sides the meso material is {ident_text} in check.nc: "
-                      "the core strip does not see what confines a free tow as a whole "
-                      "(on free random wavy tows the core law alone is 28–44 % below "
-                      "their force).")
+        ident_text = (f" The meso material is {ident_text} in check.nc: the core strip "
+                      "does not see what confines a free tow as a whole.")
+    elif chk.attrs.get("lateral") == "free":
+        ident_text = (" With free sides the core law is the material as it is, with an "
+                      "assumed shear modulus: the core strip does not see what confines "
+                      "a free tow as a whole (on free random wavy tows the core law "
+                      "alone is 28–44 % below their force). `multiscale-tow check "
+                      "material.json cube.nc --identify` fits a factor of strain and "
+                      "aspect ratio that closes that gap on the fitting points, a "
+                      "diagnostic: it depends on the tow's shape, so it is no material; "
+                      "a material identified from periodic cells is checked with "
+                      "`multiscale-tow check` of its law file (docs/cell.md).")
     return f"""## Continuum check
 
 The material law (**{material.model}**, fitted to the {material_what}; CV RMS

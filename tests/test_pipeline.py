@@ -21,6 +21,12 @@ def test_run_produces_every_artefact_and_reuses_them(tmp_path, design_file):
             "fit_cv.png", "sweep_force.png"} <= links
     for name in links:
         assert (out / name).stat().st_size > 0, name
+    # free sides: the core law is checked as it is, with no whole-tow factor
+    import xarray as xr
+    with xr.open_dataset(out / "check.nc") as chk:
+        assert chk.attrs["lateral"] == "free" and int(chk.attrs["identified"]) == 0
+        assert bool((chk.material_factor == 1).all())
+    assert "the core law is the material as it is" in report
     mtimes = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
     second = subprocess.run(cmd, capture_output=True, text=True)
     assert second.returncode == 0, second.stderr
