@@ -9,8 +9,11 @@ line per solve, then a table of the seed means of −σyy [kPa] at 5 / 10 / 20 /
 strain with their relative seed-to-seed standard deviation, and the relative change of
 the cell's mean from one size to the next.
 
-    python studies/cell_size.py [--sizes 250 1000 4000] [--seeds 3] [--kinds cell die]
-                                [--out F.json] [--table F.json ...]
+    python studies/cell_size.py [--sizes 250 1000 4000] [--seeds 3] [--first-seed 0]
+                                [--kinds cell die] [--out F.json] [--table F.json ...]
+
+(``--first-seed`` splits one size's seeds over several processes; ``--table`` joins
+their rows.)
 """
 from __future__ import annotations
 
@@ -101,6 +104,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[250, 1000, 4000])
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="the packing seeds are FIRST .. FIRST + SEEDS - 1")
     ap.add_argument("--kinds", nargs="+", default=["cell"], choices=["cell", "die"],
                     help="the periodic cell, the die tow of the same count, or both")
     ap.add_argument("--out", help="write the rows as JSON here")
@@ -113,7 +118,7 @@ def main(argv=None):
         return
     rows = []
     for n in args.sizes:
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             for kind, make in (("cell", cell), ("die", die)):
                 if kind not in args.kinds:
                     continue

@@ -87,6 +87,17 @@ def _provenance(law, role):
             "fitted": prov.get("fitted", "")}
 
 
+def _check_targets(compaction_law, shear_law, pure_shear_law=None):
+    """A :class:`LawError` naming a cell law fitted to another target."""
+    pairs = [(compaction_law, "core", "compaction_law"), (shear_law, "cell_shear", "shear_law")]
+    if pure_shear_law is not None:
+        pairs.append((pure_shear_law, "cell_pure_shear", "pure_shear_law"))
+    for law, want, name in pairs:
+        if law.target != want:
+            raise LawError(f"{name} has target {law.target!r}; a law of target {want!r} is "
+                           "needed (fit it with target=" + repr(want) + ")")
+
+
 def _unmeasured(law, at, vf0, emax, secant, axial_modulus, longitudinal_shear):
     """E1 and GL [Pa], which a transverse cell does not measure, and notes saying how
     each was set (``from_law``'s rules unless given)."""
@@ -148,13 +159,7 @@ def material_from_cells(compaction_law, shear_law, at, units="SI", axial_modulus
     from .export import ExportError, check_at, unit_system
     from .law import ValidityWarning
     from .transverse import TransverseMaterial
-    pairs = [(compaction_law, "core", "compaction_law"), (shear_law, "cell_shear", "shear_law")]
-    if pure_shear_law is not None:
-        pairs.append((pure_shear_law, "cell_pure_shear", "pure_shear_law"))
-    for law, want, name in pairs:
-        if law.target != want:
-            raise LawError(f"{name} has target {law.target!r}; a law of target {want!r} is "
-                           "needed (fit it with target=" + repr(want) + ")")
+    _check_targets(compaction_law, shear_law, pure_shear_law)
     scale, sname, _ = unit_system(units)
     at_b, notes_b = check_at(compaction_law, at, extrapolate, None, defaults)
     at_u, notes_u = check_at(shear_law, at, extrapolate, None, defaults)
@@ -306,13 +311,7 @@ def material_law(compaction_law, shear_law, pure_shear_law=None, shear_degree=SH
     the continuum check needs: ``TransverseMaterial.from_law`` of it is the cells'
     material (:func:`law_material`)."""
     import dataclasses
-    pairs = [(compaction_law, "core", "compaction_law"), (shear_law, "cell_shear", "shear_law")]
-    if pure_shear_law is not None:
-        pairs.append((pure_shear_law, "cell_pure_shear", "pure_shear_law"))
-    for law, want, name in pairs:
-        if law.target != want:
-            raise LawError(f"{name} has target {law.target!r}; a law of target {want!r} is "
-                           "needed (fit it with target=" + repr(want) + ")")
+    _check_targets(compaction_law, shear_law, pure_shear_law)
     if compaction_law.transverse_material:
         raise LawError("compaction_law already carries a material from cells")
     degree = int(shear_degree)
@@ -324,7 +323,8 @@ def material_law(compaction_law, shear_law, pure_shear_law=None, shear_degree=SH
                "pure_shear_law": None if pure_shear_law is None else pure_shear_law.to_dict(),
                "shear_degree": degree}
     law = dataclasses.replace(compaction_law, transverse_material=carried)
-    carried["tangent"] = _tangent_check(law, [law for law, _, _ in pairs])
+    carried["tangent"] = _tangent_check(
+        law, [x for x in (compaction_law, shear_law, pure_shear_law) if x is not None])
     return law
 
 

@@ -22,7 +22,8 @@ import xarray as xr
 from ..law.law import Law
 from ..scene import Scene
 from ..sweep.design import apply_factors
-from .design_points import CheckError, meso_for_scene, micro_mean, select_points
+from .design_points import (CheckError, meso_for_scene, micro_mean, point_count,
+                            select_points)
 from .identify import identified_factor, identify, meso_at, tow_aspect
 
 __all__ = ["check", "error_text", "identification_text", "summary_table"]
@@ -126,7 +127,9 @@ def _check_cells_material(law, cube, base, points, cells_per_thickness, shear_ra
     unfitted = dataclasses.replace(law, held_out=[])
     # the material's tables end at its validity's Jt: a tow is compared up to the plate
     # strain whose uniaxial strain reaches it (a free tow spreads, its Jt stays above)
-    stacked, _, every, _ = select_points(unfitted, cube, "all")
+    if which != "all":
+        point_count(points)              # refused before any solve
+    _, _, every, _ = select_points(unfitted, cube, "all")
     jt_min = max(float(_cells_material_at(law, apply_factors(base, f)).knots[-1])
                  for _, f in every)
     limit = 1.0 - jt_min
@@ -135,17 +138,9 @@ def _check_cells_material(law, cube, base, points, cells_per_thickness, shear_ra
         raise CheckError(f"the material from cells is valid to Jt {jt_min:.4g}, a uniaxial "
                          f"strain of {limit:.4g}: the cube has no strain > 0 within it")
     cube = cube.isel(strain=np.flatnonzero(keep))
-    if which == "all":
-        stacked, names, chosen, _ = select_points(unfitted, cube, "all")
-    else:
-        try:
-            k = int(which)
-        except (TypeError, ValueError):
-            raise CheckError(f"--points {points!r}: give 'held-out', 'all' or a number K") from None
-        if k < 1:
-            raise CheckError(f"--points {k}: K must be at least 1")
-        stacked, names, chosen, _ = select_points(unfitted, cube, "all")
-        chosen = chosen[:k]
+    stacked, names, chosen, _ = select_points(unfitted, cube, "all")
+    if which != "all":
+        chosen = chosen[:point_count(points)]
     held = [tuple(f.values()) for _, f in chosen]
     strains = cube.strain.values.astype(float)
     materials = [_cells_material_at(law, apply_factors(base, f)) for _, f in chosen]

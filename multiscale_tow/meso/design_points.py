@@ -19,6 +19,7 @@ from .mesh import ellipse_outline, polygon_mesh, polygon_triangles, quarter_outl
 from .solve import compress
 
 __all__ = ["CheckError", "material_from_law", "meso_for_scene", "select_points", "micro_mean",
+           "point_count",
            "TENSION_BAND"]
 
 
@@ -125,6 +126,17 @@ def _press(scene, material, finite, fem=False):
         tension_band=band, **where)
 
 
+def point_count(points) -> int:
+    """``--points K`` as the number K ≥ 1 (a :class:`CheckError` otherwise)."""
+    try:
+        k = int(points)
+    except (TypeError, ValueError):
+        raise CheckError(f"--points {points!r}: give 'held-out', 'all' or a number K") from None
+    if k < 1:
+        raise CheckError(f"--points {k}: K must be at least 1")
+    return k
+
+
 def select_points(law: Law, cube, points="held-out"):
     """Indices (into the stacked cube) and factor dicts of the points to check.
 
@@ -156,13 +168,7 @@ def select_points(law: Law, cube, points="held-out"):
     elif points == "all":
         chosen = sorted({int(first[group[i]]) for i in usable})
     else:
-        try:
-            k = int(points)
-        except (TypeError, ValueError):
-            raise CheckError(f"--points {points!r}: give 'held-out', 'all' or a number K") from None
-        if k < 1:
-            raise CheckError(f"--points {k}: K must be at least 1")
-        chosen = held[:k]
+        chosen = held[:point_count(points)]
     ok = set(usable)
     out = []
     for i in chosen:

@@ -88,7 +88,7 @@ def test_check_cli(tmp_path, law, result, capsys):
     captured = capsys.readouterr()
     text = captured.out
     assert "max relative force error" in text
-    assert "--identify identifies the meso material" in captured.err   # free sides
+    assert "--identify fits a factor" in captured.err and "run does not use it" in captured.err
     with xr.open_dataset(out) as ds:
         assert ds.attrs["max_relative_force_error"] == pytest.approx(
             result.attrs["max_relative_force_error"], rel=1e-12)
