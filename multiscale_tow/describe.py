@@ -158,6 +158,11 @@ def describe_check(ds, path=""):
     ident = identification_text(ds) if "material_factor" in ds else ""
     if ident:
         lines.append(f"meso material: {ident}")
+    if "material" in a:
+        lines.append(f"meso material: {a['material']}, in {a.get('meso_model', '?')}; "
+                     f"held out: {a.get('held_out_points', '?')}; compared to strain "
+                     f"{a.get('strain_max_checked', float('nan')):.4g} "
+                     f"({a.get('strain_limit', '')})")
     try:
         lines.append(summary_table(ds))
     except (KeyError, AttributeError, ValueError):

@@ -166,7 +166,7 @@ def _check_cells_material(law, cube, base, points, cells_per_thickness, shear_ra
     for key in ("material_factor", "material_factor_aspect_exponent", "point_material_factor"):
         data.pop(key)
     coords = _coordinates(names, chosen, held, strains)
-    attrs = _attributes(law, base, str(points), errors, None, None,
+    attrs = _attributes(law, base, str(which), errors, None, None,
                         cells_per_thickness=cells_per_thickness)
     carried = law.transverse_material
     attrs.update(

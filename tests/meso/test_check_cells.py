@@ -58,7 +58,8 @@ def law():
     return material_law(*three_cell_laws(stable_material))
 
 
-def test_in_a_die_the_material_from_cells_carries_the_cells_material_at_every_tow(law):
+def test_in_a_die_the_material_from_cells_carries_the_cells_material_at_every_tow(
+        law, tmp_path, capsys):
     base = die_scene()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -73,6 +74,12 @@ def test_in_a_die_the_material_from_cells_carries_the_cells_material_at_every_to
     assert float(ds.width_error.max()) < 1e-9          # the die holds the width
     np.testing.assert_allclose(ds.shear_modulus_jt1.values,
                                [stable_material(e).shear[0] for e in MODULI], rtol=1e-3)
+    from multiscale_tow.cli import main
+    from multiscale_tow.micro.result import write_netcdf
+    write_netcdf(ds, tmp_path / "check.nc")
+    assert main(["describe", str(tmp_path / "check.nc")]) == 0
+    out = capsys.readouterr().out
+    assert "points all, 3 checked" in out and "no tow is in the material's fit" in out
     # a material twice as stiff in compaction is seen: the check can fail
     from dataclasses import replace
 
