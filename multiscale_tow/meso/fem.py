@@ -304,7 +304,7 @@ def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffn
     contact = np.full(strains.size, np.nan)
     conv = np.zeros(strains.size, np.int8)
     iters = np.zeros(strains.size, np.int64)
-    status, message = "completed", ""
+    status, message = "completed", "every plate position converged"
     done = 0.0
     for n, target in enumerate(strains):
         ok = True
