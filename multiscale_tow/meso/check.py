@@ -127,23 +127,21 @@ def _check_cells_material(law, cube, base, points, cells_per_thickness, shear_ra
     unfitted = dataclasses.replace(law, held_out=[])
     # the material's tables end at its validity's Jt: a tow is compared up to the plate
     # strain whose uniaxial strain reaches it (a free tow spreads, its Jt stays above)
-    if which != "all":
-        point_count(points)              # refused before any solve
+    count = None if which == "all" else point_count(points)   # refused before any solve
     _, _, every, _ = select_points(unfitted, cube, "all")
-    jt_min = max(float(_cells_material_at(law, apply_factors(base, f)).knots[-1])
-                 for _, f in every)
+    materials = [_cells_material_at(law, apply_factors(base, f)) for _, f in every[:count]]
+    jt_min = max(float(m.knots[-1]) for m in materials)
     limit = 1.0 - jt_min
     keep = cube.strain.values <= limit + 1e-12
     if keep.sum() < 2:
         raise CheckError(f"the material from cells is valid to Jt {jt_min:.4g}, a uniaxial "
                          f"strain of {limit:.4g}: the cube has no strain > 0 within it")
     cube = cube.isel(strain=np.flatnonzero(keep))
+    # (the same points in the same order: the strains do not decide which are usable)
     stacked, names, chosen, _ = select_points(unfitted, cube, "all")
-    if which != "all":
-        chosen = chosen[:point_count(points)]
+    chosen = chosen[:count]
     held = [tuple(f.values()) for _, f in chosen]
     strains = cube.strain.values.astype(float)
-    materials = [_cells_material_at(law, apply_factors(base, f)) for _, f in chosen]
 
     def solve_one(k, f):
         ds = meso_for_scene(apply_factors(base, f), materials[k], strains,
