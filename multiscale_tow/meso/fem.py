@@ -268,7 +268,7 @@ def _solve_at(tow, u, plate, top, wall, tolerance, max_iterations, scale, loops=
 
 
 def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffness=0.0,
-                 tension_band=0.0, tolerance=1e-8, max_iterations=60, max_cutbacks=6):
+                 tension_band=0.0, tolerance=1e-8, max_iterations=200, max_cutbacks=6):
     """Press a rigid frictionless plate on the quarter tow (vertices ``xy`` [m],
     triangles ``tri``; x ≥ 0, y ≥ 0, symmetry planes x = 0 and y = 0) from ``top``
     (default the highest vertex) to ``top (1 − ε)`` at each of ``strains``. ``wall``
@@ -276,7 +276,10 @@ def compress_fem(xy, tri, material, strains, *, top=None, wall=None, belt_stiffn
     ``tension_band``: the width in Jt over which the material's tension cut-off is
     blended (:func:`.finite.tension_band_pk1`, its energy here; 0: the material as it
     is): without it, triangles near Jt = 1 switch between the compacted and the
-    cut-off stiffness and Newton's iterates cycle.
+    cut-off stiffness and Newton's iterates cycle. ``max_iterations``: Newton's
+    iterations at one plate position before it is cut back (a 1 µm / 3 GPa belt on a
+    free wavy tow of the free-sided example takes 77–93 a position: with 60 it failed
+    at 3 %, 2026-12-21).
     Returns an ``xarray.Dataset`` on ``strain``: the full tow's plate ``force`` [N/m],
     ``width`` [m] (twice the largest x), ``contact_width`` [m] (twice the largest x of
     the plate's nodes), ``converged``, ``newton_iterations``, and the
