@@ -41,7 +41,7 @@ from .law import LawError
 
 __all__ = ["material_from_cells", "shear_from_cells", "check_cells",
            "tangent_eigenvalues", "cell_gradient", "material_law", "law_material",
-           "fit_material", "material_text",
+           "fit_material", "material_text", "carried_laws",
            "RELATIVE_FLOOR", "SHEAR_DEGREE"]
 
 #: a relative error is not reported where the micro stress is below this fraction of
@@ -375,17 +375,23 @@ def law_material(law, at, units="SI", axial_modulus=None, longitudinal_shear=Non
                  points=33, extrapolate=False, defaults=None):
     """The :class:`~multiscale_tow.law.transverse.TransverseMaterial` that a law made
     by :func:`material_law` carries, at the design point ``at``."""
+    shear, pure = carried_laws(law)
+    return material_from_cells(law, shear, at, units, axial_modulus, longitudinal_shear,
+                               points, extrapolate, defaults, pure,
+                               int(law.transverse_material.get("shear_degree", SHEAR_DEGREE)))
+
+
+def carried_laws(law):
+    """``(shear_law, pure_shear_law or None)``: the laws that a law made by
+    :func:`material_law` carries beside its own compaction."""
     carried = law.transverse_material
     if not carried:
         raise LawError("the law carries no material from cells (a plate-compression law: "
                        "TransverseMaterial.from_law builds its calibrated material)")
     from .law import Law
-    shear = Law.from_dict(carried["shear_law"])
     pure = carried.get("pure_shear_law")
-    return material_from_cells(law, shear, at, units, axial_modulus, longitudinal_shear,
-                               points, extrapolate, defaults,
-                               None if pure is None else Law.from_dict(pure),
-                               int(carried.get("shear_degree", SHEAR_DEGREE)))
+    return (Law.from_dict(carried["shear_law"]),
+            None if pure is None else Law.from_dict(pure))
 
 
 def _validity_points(laws):

@@ -215,11 +215,8 @@ def _cells_material_at(law, scene):
 
 def _material_factors(law):
     """The factors the material from cells depends on (its three laws')."""
-    from ..law.law import Law
-    carried = law.transverse_material
-    laws = [law, Law.from_dict(carried["shear_law"])]
-    if carried.get("pure_shear_law"):
-        laws.append(Law.from_dict(carried["pure_shear_law"]))
+    from ..law.cell_material import carried_laws
+    laws = [x for x in (law, *carried_laws(law)) if x is not None]
     return sorted(set().union(*(x.regressors.names for x in laws)))
 
 
