@@ -93,7 +93,11 @@ def _fit(args):
     from .describe import fit_counts, percent, support_text
     from .law.fit import fit
     cube = open_cube(args.cube)
+    hold_out = _hold_out(args.hold_out)
     if args.uniaxial_cells or args.pure_shear_cells:
+        if hold_out is not None:
+            raise Refused("--hold-out chooses the held-out points of a tow cube's fit; the "
+                          "material from cells is fitted on no tow (every tow is held out)")
         law = _fit_cells(args, cube)
     else:
         if args.shear_degree is not None:
@@ -103,7 +107,8 @@ def _fit(args):
             warnings.simplefilter("ignore", RuntimeWarning)
             law = fit(cube, model=args.model, target=args.target or "pressure",
                       exclude_unstable=args.exclude_unstable,
-                      include_irreproducible=args.include_irreproducible)
+                      include_irreproducible=args.include_irreproducible,
+                      **({} if hold_out is None else {"hold_out": hold_out}))
     law.to_json(args.output)
     print("fit: " + fit_counts(law, args.exclude_unstable, args.include_irreproducible),
           file=sys.stderr)
@@ -133,6 +138,24 @@ def _fit(args):
         for p in law_figures(law, cube, args.plots):
             print(f"fit: plot {p}", file=sys.stderr)
     return 0
+
+
+def _hold_out(items):
+    """``--hold-out FACTOR=VALUE`` (repeated) as ``{factor: [values]}``, or None."""
+    if not items:
+        return None
+    out = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        try:
+            v = float(value)
+        except ValueError:
+            v = None
+        if not eq or not name.strip() or v is None or v != v or abs(v) == float("inf"):
+            raise Refused(f"--hold-out {item!r}: give FACTOR=VALUE, e.g. "
+                          "--hold-out aspect_ratio=4.5")
+        out.setdefault(name.strip(), []).append(v)
+    return out
 
 
 def _fit_cells(args, cube):
@@ -391,6 +414,12 @@ def _add_fit(sub):
                    help="leave out points whose tangent was indefinite")
     p.add_argument("--include-irreproducible", action="store_true",
                    help="keep points whose sensitivity check found a force spread > 1 %%")
+    p.add_argument("--hold-out", action="append", default=None, metavar="FACTOR=VALUE",
+                   help="hold out the design points with this factor value instead of "
+                        "a random fifth of them (repeat it: values of one factor add "
+                        "points, several factors must all match), e.g. "
+                        "--hold-out aspect_ratio=4.5 to check a level between the "
+                        "fitted ones")
     _add_plots(p, "write fit plots into DIR")
     p.set_defaults(func=_fit)
 
@@ -533,7 +562,22 @@ def _user_errors():
     # only a module that is loaded can have raised its error: importing the others
     # just to name their classes would cost a subcommand all of them (xarray, FiPy, ...)
     return tuple(getattr(sys.modules[m], name) for m, name in _ERRORS.items()
-                 if m in sys.modules) + (FileNotFoundError, Refused)
+                 if m in sys.modules) + (FileNotFoundError, PermissionError,
+                                         IsADirectoryError, NotADirectoryError, Refused)
+
+
+def _error_text(exc):
+    """One line for a refusal; a file error names the path and, where its folder is
+    missing, says so (not Python's ``[Errno 2] ...``)."""
+    if isinstance(exc, OSError) and getattr(exc, "filename", None):
+        import os
+        path = os.fspath(exc.filename)
+        text = f"{path}: {exc.strerror or type(exc).__name__}"
+        folder = os.path.dirname(os.path.abspath(path))
+        if isinstance(exc, FileNotFoundError) and not os.path.isdir(folder):
+            text += f" (the folder {folder} does not exist)"
+        return text
+    return " ".join(str(exc).split()) or type(exc).__name__     # one line
 
 
 def main(argv=None):
@@ -546,8 +590,7 @@ def main(argv=None):
     except Exception as exc:
         if not isinstance(exc, _user_errors()):
             raise
-        text = " ".join(str(exc).split()) or type(exc).__name__     # one line
-        print(f"multiscale-tow: error: {text}", file=sys.stderr)
+        print(f"multiscale-tow: error: {_error_text(exc)}", file=sys.stderr)
         return 2
 
 

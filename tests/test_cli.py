@@ -377,3 +377,11 @@ def test_a_law_file_of_schema_version_1_is_still_read(law_file, tmp_path):
     np.testing.assert_array_equal(a.stress(np.linspace(0, 0.04, 5), **at),
                                   b.stress(np.linspace(0, 0.04, 5), **at))
     assert main(["describe", str(old)]) == 0
+
+
+def test_a_missing_output_folder_is_named_in_one_line(law_file, tmp_path, capsys):
+    out = tmp_path / "no" / "such" / "law.csv"
+    line = _refused(capsys, ["export", str(law_file), "--format", "csv", "--at", GOOD_AT,
+                             "-o", str(out)], str(out), "does not exist",
+                    str(tmp_path / "no" / "such"), out=out)
+    assert "Errno" not in line

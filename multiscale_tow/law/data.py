@@ -358,7 +358,43 @@ def _split(n, seed=0, fraction=0.2):
 
 def split(data, seed=0, fraction=0.2):
     """The rows to fit and the rows held out, ``(train, held)``: about ``fraction`` of
-    the design points held out (:func:`_split`), every replicate of a point together."""
+    the design points held out (:func:`_split`), every replicate of a point together.
+
+    ``fraction`` may instead be a mapping ``{factor: values}``: the design points held
+    out are those whose every named factor takes one of its values (to 1e-9
+    relative), e.g. ``{"aspect_ratio": [4.5]}`` holds out a level between the fitted
+    ones (:func:`held_by_value`)."""
     groups = np.unique(data.group)
+    if isinstance(fraction, dict):
+        held = held_by_value(data, groups, fraction)
+        return data.rows(groups[~held]), data.rows(groups[held])
     g_train, g_held = _split(len(groups), seed, fraction)
     return data.rows(groups[g_train]), data.rows(groups[g_held])
+
+
+def held_by_value(data, groups, values):
+    """Which of the design points ``groups`` the mapping ``{factor: values}`` holds out
+    (a bool per group); a :class:`LawError` names a factor that is not the cube's, a
+    value that no point has, or a choice that leaves nothing to fit."""
+    first = np.array([np.flatnonzero(data.group == g)[0] for g in groups], int)
+    held = np.ones(len(groups), bool)
+    for name, wanted in values.items():
+        if name not in data.names:
+            raise LawError(f"--hold-out {name}: not a factor of the cube (its factors: "
+                           f"{', '.join(data.names) or 'none'})")
+        col = data.factors[first, data.names.index(name)]
+        match = np.zeros(len(groups), bool)
+        for v in np.atleast_1d(np.asarray(wanted, float)):
+            hit = np.isclose(col, v, rtol=1e-9, atol=0.0)
+            if not hit.any():
+                levels = ", ".join(f"{x:g}" for x in np.unique(col))
+                raise LawError(f"--hold-out {name}={v:g}: no usable design point has that "
+                               f"value (its levels: {levels})")
+            match |= hit
+        held &= match
+    if not held.any():
+        raise LawError("--hold-out: no design point has all the values asked for")
+    if held.all():
+        raise LawError("--hold-out: every design point would be held out, none is left "
+                       "to fit")
+    return held

@@ -97,10 +97,6 @@ def _checkable_scene(law: Law, cube, identify_material) -> Scene:
             "model needs a material law: fit it with target "
             + " or ".join(repr(m) for m in sorted(materials))
             + " (multiscale-tow fit CUBE.nc --target core)")
-    if not die and base.tow.shape != "ellipse":
-        raise CheckError(f"tow.shape = {base.tow.shape!r} with free sides: the meso model "
-                         "meshes the outline of an elliptical tow, or a rectangular one in "
-                         "a die (loading.lateral = 'die')")
     if die and base.tow.shape != "rectangle":
         raise CheckError(f"loading.lateral = 'die' with tow.shape = {base.tow.shape!r}: the "
                          "meso model checks a tow in a die only when it is a rectangle "

@@ -83,10 +83,13 @@ def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
     centre = (0.0, 0.0) if model.quarter else (
         0.5 * (X[:, 0].max() + X[:, 0].min()), 0.5 * (X[:, 1].max() + X[:, 1].min()))
     t, dc = scene.tow, scene.contact_diameter      # the sections' outer extent
-    if scene.loading.lateral == "die":
+    die = scene.loading.lateral == "die"
+    if die or t.shape == "rectangle":
         # in a die the tow is a rectangle between rigid walls: the continuum is the
         # rectangle of the die (walls at the filaments' initial extent), under the plate
-        if t.shape != "rectangle":
+        # a free rectangular tow: the rectangle that envelops its filaments (the
+        # outline its Vf is measured on), its sides free
+        if die and t.shape != "rectangle":
             raise CheckError(f"loading.lateral = 'die' with tow.shape = {t.shape!r}: the "
                              "meso model holds the whole side of a rectangular tow at the "
                              "die's wall, it has no wall contact for a tow that first "
@@ -94,7 +97,8 @@ def meso_for_scene(scene: Scene, material, strains, *, cells_per_thickness=8,
         right = float(X[:, 0].max()) + dc / 2 - centre[0]
         top = float(X[:, 1].max()) + dc / 2 - centre[1]
         poly = np.array([[0.0, 0.0], [right, 0.0], [right, top], [0.0, top]])
-        return press(poly, top / cells_per_thickness, strains, top=top, wall=right)
+        return press(poly, top / cells_per_thickness, strains, top=top,
+                     **({"wall": right} if die else {}))
     if t.packing == "random" or t.filaments or scene.contact.law == "wavy":
         # a disordered packing's upper envelope is a staircase of single filaments: the
         # continuum is the ellipse that envelops it (where the tow's Vf is measured)

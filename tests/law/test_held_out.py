@@ -107,3 +107,69 @@ def test_the_scatter_is_that_of_the_fitted_points_only():
     assert law.scatter["design_points"] == 10
     np.testing.assert_allclose(law.scatter["relative_std"][1:], expected[1:], rtol=1e-12)
     assert law.scatter["relative_std"][0] is None
+
+
+# -- held out by a factor's value (fit --hold-out FACTOR=VALUE) ----------------------
+def test_a_level_held_out_by_value_is_never_fitted_and_is_all_that_is_held_out():
+    """``hold_out={"aspect_ratio": [4]}``: exactly the 4 points of the middle aspect
+    level are held out, and the law is the one fitted on the other 8 points alone
+    (the same law as a fit of the cube without that level)."""
+    cube = replicated_cube()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit(cube, model="toll", hold_out={"aspect_ratio": [4.0]})
+    held = sorted((p["aspect_ratio"], p["fiber_modulus"]) for p in law.held_out)
+    assert held == [(4.0, e) for e in (230e9, 300e9, 400e9, 600e9)]
+    assert law.excluded["held_out_design_points"] == 4
+    assert law.excluded["held_out"] == 4 * cube.sizes["replicate"]
+    # the held-out level's data move nothing in the law
+    moved = cube.copy(deep=True)
+    moved["force"] = moved.force.where(moved.aspect_ratio != 4.0, moved.force * 1.7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        again = fit(moved, model="toll", hold_out={"aspect_ratio": [4.0]})
+    np.testing.assert_array_equal(np.asarray(again.coefficients),
+                                  np.asarray(law.coefficients))
+    # and two factors must both match: aspect 4 or 8 with the 230 GPa fibre
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        both = fit(cube, model="toll", hold_out={"aspect_ratio": [4.0, 8.0],
+                                                 "fiber_modulus": [230e9]})
+    assert sorted((p["aspect_ratio"], p["fiber_modulus"]) for p in both.held_out) == [
+        (4.0, 230e9), (8.0, 230e9)]
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"coating_thickness": [1e-6]}, ["not a factor", "aspect_ratio"]),
+    ({"aspect_ratio": [5.0]}, ["aspect_ratio=5", "2, 4, 8"]),
+    ({"aspect_ratio": [2.0, 4.0, 8.0]}, ["every design point"]),
+])
+def test_a_hold_out_by_value_that_cannot_be_met_is_refused(values, words):
+    from multiscale_tow.law.law import LawError
+    with pytest.raises(LawError) as err:
+        fit(replicated_cube(), model="toll", hold_out=values)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_the_hold_out_option_goes_through_the_command_line(tmp_path, capsys):
+    from multiscale_tow.cli import main
+    cube = tmp_path / "cube.nc"
+    replicated_cube().to_netcdf(cube)
+    out = tmp_path / "law.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        assert main(["fit", str(cube), "--model", "toll", "--hold-out", "aspect_ratio=8",
+                     "-o", str(out)]) == 0
+    law = json.loads(out.read_text())
+    assert sorted(p["aspect_ratio"] for p in law["held_out"]) == [8.0] * 4
+    for argv, word in ((["--hold-out", "aspect_ratio"], "FACTOR=VALUE"),
+                       (["--hold-out", "aspect_ratio=x"], "FACTOR=VALUE"),
+                       (["--hold-out", "aspect_ratio=3"], "no usable design point"),
+                       (["--hold-out", "aspect_ratio=8", "--uniaxial-cells", str(cube)],
+                        "fitted on no tow")):
+        bad = tmp_path / "bad.json"
+        rc = main(["fit", str(cube), "--model", "toll", *argv, "-o", str(bad)])
+        err = capsys.readouterr().err
+        assert rc == 2 and word in err and "Traceback" not in err, err
+        assert not bad.exists()

@@ -94,3 +94,32 @@ def test_bad_input_is_refused():
         compress_fem(xy, tri, stiffened(), [0.1, 0.05])
     with pytest.raises(ValueError, match="no vertex"):
         compress_fem(xy, tri, stiffened(), [0.0, 0.1], wall=2.05)
+
+
+def test_a_free_rectangular_tow_is_the_rectangle_that_envelops_its_filaments():
+    """``meso_for_scene`` of a free rectangular random tow with no belt: the continuum
+    is the rectangle of the filaments' extent plus a contact diameter, so frictionless
+    plates give the material's homogeneous uniaxial-stress state on that width (found
+    here from the filaments' extent and a root of the material's stress)."""
+    from multiscale_tow.meso.design_points import meso_for_scene
+    from multiscale_tow.micro.model import build_model
+    from multiscale_tow.scene import Scene
+    scene = Scene.paper().replace({
+        "tow.packing": "random", "tow.shape": "rectangle", "tow.symmetry": "full",
+        "tow.semi_axes": [60e-6, 15e-6], "tow.fiber_diameter": 7e-6,
+        "tow.volume_fraction": 0.5, "contact.law": "wavy",
+        "contact.waviness_height": 1.9369e-6, "contact.waviness_span": 6.779e-4,
+        "coating.thickness": 0.0, "loading.lateral": "free"})
+    m = stiffened()
+    eps = np.array([0.0, 0.05, 0.1])
+    ds = meso_for_scene(scene, m, eps, finite=True, fem=True, cells_per_thickness=4)
+    assert ds.attrs["status"] == "completed"
+    X = build_model(scene).X
+    d = scene.contact_diameter
+    width0 = X[:, 0].max() - X[:, 0].min() + d
+    assert ds.width.values[0] == pytest.approx(width0, rel=1e-12)
+    for e, f, w in zip(eps[1:], ds.force.values[1:], ds.width.values[1:]):
+        lx = brentq(lambda x: m.cauchy(np.diag([1.0, x, 1.0 - e]))[1, 1], 1.0, 1.5)
+        sig = m.cauchy(np.diag([1.0, lx, 1.0 - e]))
+        assert w == pytest.approx(width0 * lx, rel=1e-8)
+        assert f == pytest.approx(-sig[2, 2] * width0 * lx, rel=1e-7)

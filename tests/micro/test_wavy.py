@@ -210,10 +210,13 @@ def test_the_meso_check_refuses_an_elliptical_tow_in_a_die():
     cube = xr.Dataset(attrs={"base_scene": wavy_scene(**{"loading.lateral": "die"}).to_toml()})
     with pytest.raises(CheckError, match="tow.shape = 'rectangle'"):
         check(law, cube)
-    # and a rectangle with free sides is not the ellipse the free model meshes
+    # a rectangle with free sides passes the scene's test (the meso model meshes it as
+    # its rectangle, tests/meso/test_fem.py) and goes on to the cube's, which this
+    # empty cube fails
     cube = xr.Dataset(attrs={"base_scene": wavy_scene(**{"tow.shape": "rectangle"}).to_toml()})
-    with pytest.raises(CheckError, match="rectangle"):
+    with pytest.raises((CheckError, AttributeError, KeyError)) as err:
         check(law, cube)
+    assert "tow.shape" not in str(err.value)
 
 
 def test_a_loose_packing_stops_with_a_physical_reason():
