@@ -25,7 +25,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["KERNELS", "compiled", "matvec", "wavy_terms"]
+__all__ = ["KERNELS", "compiled", "matvec", "wavy_rest_state", "wavy_terms"]
 
 
 def _choose():
@@ -219,6 +219,16 @@ def _compile():
     _wavy_rest = numba.njit(cache=True)(_wavy_rest)
     _wavy_loop = numba.njit(cache=True)(_wavy_loop)
     _COMPILED = True
+
+
+def wavy_rest_state(law, g0, k_sep):
+    """``(a1, b1, full)``: what the wavy law's energy takes from the rest state of
+    pairs with rest gaps ``g0`` and fuzz stiffnesses ``k_sep`` (:func:`_wavy_rest`)."""
+    _compile()
+    a1, b1, full = np.empty_like(g0), np.empty_like(g0), np.empty_like(g0)
+    xi, wt = law.gauss
+    _wavy_rest(g0, k_sep, law.w, law.c_bend, law.g_c, xi, wt, a1, b1, full)
+    return a1, b1, full
 
 
 def wavy_terms(law, s, g0, k_sep, energy=True):

@@ -189,6 +189,11 @@ class Model:
 
     def _wavy_terms(self, pairs, s, energy):
         """Wavy law for the pairs, each at rest at its reference gap (at most the height)."""
+        return self.wavy(s, *self.wavy_rest(pairs), energy=energy)
+
+    def wavy_rest(self, pairs):
+        """``(g0, k_sep)``: each pair's rest gap (its reference gap, at most the
+        waviness height) and fuzz stiffness, kept for the last list asked for."""
         cache = getattr(self, "_rest_cache", None)
         if cache is None or cache[0] is not pairs.i:
             r0 = self.reference_separation(pairs)
@@ -200,7 +205,7 @@ class Model:
             g0.setflags(write=False)       # (read-only: the kernel knows them by identity)
             k_sep.setflags(write=False)
             self._rest_cache = cache = (pairs.i, g0, k_sep)
-        return self.wavy(s, cache[1], cache[2], energy=energy)
+        return cache[1], cache[2]
 
     def in_contact(self, s, dphi, beyond_round_off=False):
         """Which pairs touch: for the wavy law the pairs it pushes (the fibres bear at
@@ -225,14 +230,19 @@ class Model:
                                             self.scene.coating.compression_ratio)
         return r, s, phi, dphi, ddphi, eps
 
-    def stick_terms(self, pairs, x, r=None):
-        """Elastic stick spring of bonded pairs: ½ k_t ((r − r₀)·n₀⊥)², r₀ the reference."""
+    def stick_reference(self, pairs):
+        """``(n₀⊥, r₀)`` of the stick springs of ``pairs``: the reference separation's
+        unit normal and the reference separation (kept for the last list asked for)."""
         cache = getattr(self, "_stick_cache", None)
         if cache is None or cache[0] is not pairs.i:
             r0 = self.reference_separation(pairs)
             n = np.stack([-r0[:, 1], r0[:, 0]], axis=1) / np.linalg.norm(r0, axis=1)[:, None]
             self._stick_cache = cache = (pairs.i, r0, n)
-        _, r0, n = cache
+        return cache[2], cache[1]
+
+    def stick_terms(self, pairs, x, r=None):
+        """Elastic stick spring of bonded pairs: ½ k_t ((r − r₀)·n₀⊥)², r₀ the reference."""
+        n, r0 = self.stick_reference(pairs)
         if r is None:
             r = self.separation(pairs, x)
         slip = np.einsum("ij,ij->i", r - r0, n)

@@ -281,6 +281,9 @@ class PlateProblem(PlateKinematics):
     # -- energy -------------------------------------------------------------------
     def energy(self, u):
         x = u.reshape(-1, 2)
+        fused = self._fused(u, True) if self.frictionless else None
+        if fused is not None:
+            return fused[0]
         if self.frictionless:
             # the sums of the symmetric path, as Newton's evaluations have them (the
             # line search compares the two)
@@ -347,8 +350,57 @@ class PlateProblem(PlateKinematics):
     def _evaluate_symmetric(self, u, energy):
         """The frictionless evaluation: gradient and upper triangle of the tangent
         straight from the three components of each element's 2 × 2 stiffness."""
+        fused = self._fused(u, energy)
+        if fused is not None:
+            return fused[0], fused[1], self._fused_tangent(u, fused, projected=False)
         e, sets, T = self._sym_tangent(u, energy)
         return e, self._sym_gradient(sets), T
+
+    # -- the fused pass (micro.fused): the same numbers as the path below, in one loop
+    def _fused(self, u, energy):
+        """``(energy or None, gradient, exact components, projected components)`` at
+        ``u`` from :mod:`.fused`, or None where it does not apply (it reproduces
+        :meth:`_sym_tangent` and :meth:`_sym_gradient` to the bit)."""
+        x = u.reshape(-1, 2)
+        pairs = self.pairs(x)
+        model = self.model
+        key = getattr(self, "_fused_key", (None, None))
+        if key[0] is not pairs or key[1] is not self.rods:
+            from .fused import plan_for
+            stick = bool(model.k_t > 0 and model.sizing_bond and model.bonded.size)
+            elems = [e for e in (pairs, self.rods) if e.size] + ([model.bonded] if stick
+                                                                  else [])
+            skey = getattr(self, "_sym_key", (None, None))
+            if skey[0] is not pairs or skey[1] is not self.rods:
+                self._sym_pattern = UpperPattern(model, elems)
+                self._sym_key = (pairs, self.rods)
+            self._fused_plan = plan_for(model, pairs, self.rods, self._sym_pattern, stick)
+            self._fused_key = (pairs, self.rods)
+            self._fused_hit = None
+        plan = self._fused_plan
+        if plan is None:
+            return None
+        hit = self._fused_hit
+        cell = model.cell
+        if (hit is not None and (hit[0] or not energy) and np.array_equal(hit[1], x)
+                and (cell is None or np.array_equal(hit[2], cell))):
+            return hit[3]
+        e, force, comp, compp = plan.evaluate(x, energy)
+        out = (e, matvec(plan.pattern.gather, force), comp, compp)
+        self._fused_hit = (bool(energy), x.copy(), None if cell is None else cell.copy(), out)
+        return out
+
+    def _fused_tangent(self, u, fused, projected):
+        """The :class:`~.sparsity.UpperTangent` of a fused pass (as :meth:`_sym_tangent`)."""
+        pattern = self._sym_pattern
+        self.ordering = pattern.perm
+        x = u.reshape(-1, 2)
+        pairs = self._fused_key[0]
+        T = pattern.constrained(matvec(pattern.scatter, fused[3] if projected else fused[2]),
+                                self.free, self.stiffness_scale)
+        dropped = T.dropped
+        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy(), dropped)
+        return T
 
     def projected_tangent(self, u):
         """The tangent at ``u`` with each element's stiffness projected on the positive
@@ -357,6 +409,9 @@ class PlateProblem(PlateKinematics):
         energy descent's step where the tangent is indefinite. With friction frozen
         (:meth:`freeze`) the whole matrix, friction's stick springs added."""
         if self.upper:
+            fused = self._fused(u, False)
+            if fused is not None:
+                return self._fused_tangent(u, fused, projected=True)
             return self._sym_tangent(u, False, projected=True)[2]
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
@@ -409,6 +464,9 @@ class PlateProblem(PlateKinematics):
         pairs = self.pairs(x)
         key = getattr(self, "_sym_key", (None, None))
         if self.frictionless and key[0] is pairs and key[1] is self.rods:
+            fused = self._fused(u, False)
+            if fused is not None:
+                return fused[1]
             # the line search's merit: the same sums as below, without the blocks
             _, sets = self.model.sym_terms(x, pairs, self.rods, tangent=False,
                                            energy=False, bonded_first=True)

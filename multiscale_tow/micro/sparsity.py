@@ -347,6 +347,12 @@ class UpperPattern:
             data = matvec(self.scatter, np.concatenate([c for k in self.merged(k3s) for c in k]))
         else:
             data = np.zeros(self.nnz)
+        return self.constrained(data, free, scale)
+
+    def constrained(self, data, free, scale):
+        """The :class:`UpperTangent` of the unconstrained upper triangle ``data`` (its
+        slots' values, changed in place): the rows and columns of the prescribed dofs
+        zeroed, ``scale`` on their diagonal."""
         if self._free is None or not np.array_equal(self._free, free):
             self._free = free.copy()
             fp = free[self.perm]
