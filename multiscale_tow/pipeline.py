@@ -43,6 +43,21 @@ ARTEFACTS = ("cube.nc", "law.json", "law.csv", "law.csv.json", "law.k", "law.inp
              "check.png", "fig4_cross_section.png", "fig5_force.png", "fig6_coating.png",
              "report.md")
 OPTIONAL = ("law_band.png",)     #: written when the design has packing replicates
+#: with a ``[cells]`` table the material is identified from periodic cells: its cubes,
+#: and its finite-strain decks instead of the plate-compaction material's
+CELL_ARTEFACTS = ("cells_biaxial.nc", "cells_uniaxial.nc", "cells_shear.nc",
+                  "material_vumat.inp", "vumat_tow.f", "material_umat_fs.inp",
+                  "umat_tow_fs.f")
+
+
+def artefacts(design) -> tuple:
+    """What ``run`` writes for ``design`` (:data:`ARTEFACTS`, and with a ``[cells]``
+    table the cells' cubes and the material's decks in place of ``material.k`` and
+    ``material.inp``; ``law_band.png`` besides where there are replicates)."""
+    if getattr(design, "cells", None) is None:
+        return ARTEFACTS
+    keep = tuple(n for n in ARTEFACTS if n not in ("material.k", "material.inp"))
+    return keep[:-1] + CELL_ARTEFACTS + keep[-1:]
 
 
 def _ratio(v):
@@ -78,10 +93,21 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
                retry_failed=retry_failed, force=force)
     times["sweep"] = time.perf_counter() - t0
 
+    cells = None
+    if design.cells is not None:
+        t0 = time.perf_counter()
+        cells = _cell_cubes(design, outdir, workers, progress, retry_failed, force)
+        times["cells"] = time.perf_counter() - t0
+
     t0 = time.perf_counter()
     key = _reuse_key(design, cube)
     law_path, mat_path = outdir / "law.json", outdir / "material.json"
-    law, material, fresh = _fit_laws(cube, law_path, mat_path, key)
+    if cells is None:
+        law, material, fresh = _fit_laws(cube, law_path, mat_path, key)
+    else:
+        law, fresh = _fit_or_reuse(cube, law_path, key, "pressure")
+        material, fresh_m = _fit_cell_material(design, cells, mat_path)
+        fresh = fresh or fresh_m
     times["fit"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -97,6 +123,51 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     times["check"] = time.perf_counter() - t0
     paths["report.md"] = _report(outdir, cube, law, at, times, material, chk)
     return paths, times
+
+
+def _cell_cubes(design, outdir, workers, progress, retry_failed, force):
+    """The three periodic-cell sweeps of the design's ``[cells]`` table (resumed like
+    the tow sweep): {path: cube}."""
+    from .sweep import run
+    from .sweep.cells import PATHS, cell_designs
+    designs = cell_designs(design, design.cells)
+    cubes = {}
+    for path in PATHS:
+        _log(f"periodic cells, {path} path")
+        cubes[path] = run(designs[path], Path(outdir) / f"cells_{path}.nc", workers=workers,
+                          progress=progress, log=_log, retry_failed=retry_failed,
+                          force=force)
+        failed = int(cubes[path].attrs.get("points_failed", 0))
+        if failed:
+            _log(f"cells, {path} path: {failed} cells failed (left out of the material's fit)")
+    return designs, cubes
+
+
+def _fit_cell_material(design, cells, path):
+    """The material from the cells (``law.cell_material.fit_material``), or the one in
+    ``path`` where made from the same cell cubes; and whether it was fitted anew."""
+    from .law.cell_material import fit_material, material_text
+    from .law.fit import FIT_REVISION
+    from .law.law import Law
+    designs, cubes = cells
+    key = {"fit_revision": FIT_REVISION, "shear_degree": design.cells.shear_degree}
+    for p, cube in cubes.items():
+        key[f"cells_{p}_fingerprint"] = designs[p].fingerprint
+        key[f"cells_{p}_points_done"] = int(cube.attrs.get("points_done", 0))
+    if path.exists():
+        old = Law.from_json(path)
+        if old.transverse_material and all(old.provenance.get(k) == v
+                                           for k, v in key.items()):
+            _log(f"reusing {path} (same cells)")
+            return old, False
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        law = fit_material(cubes["biaxial"], cubes["uniaxial"], cubes["shear"],
+                           shear_degree=design.cells.shear_degree)
+    law.provenance.update(key)
+    law.to_json(path)
+    _log(f"material from periodic cells -> {path}: {material_text(law)}")
+    return law, True
 
 
 def _reuse_key(design, cube):
@@ -146,8 +217,9 @@ def _exports_and_plots(design, cube, law, material, outdir, key, fresh, points):
     from .law.export import write_abaqus, write_csv, write_lsdyna
     from .plots import band_figure, law_figures, sweep_figure
     at, at_list, vary = points
-    exports = [n for n in ARTEFACTS if n not in ("cube.nc", "law.json", "material.json")
-               and not n.startswith("check") and n != "report.md"]
+    exports = [n for n in artefacts(design) if n not in ("cube.nc", "law.json",
+                                                         "material.json")
+               and not n.startswith(("check", "cells_")) and n != "report.md"]
     if int(cube.attrs.get("replicates", 0) or 0) > 1:
         exports += list(OPTIONAL)
     if not (fresh or not all((outdir / n).exists() for n in exports)
@@ -156,6 +228,9 @@ def _exports_and_plots(design, cube, law, material, outdir, key, fresh, points):
         return {n: outdir / n for n in exports}
     paths = {}
     for stem, lw in (("law", law), ("material", material)):
+        if lw.transverse_material:
+            paths.update(_material_decks(lw, outdir))
+            continue
         paths[f"{stem}.csv"], paths[f"{stem}.csv.json"] = write_csv(
             lw, outdir / f"{stem}.csv", at)
         paths[f"{stem}.k"] = write_lsdyna(lw, outdir / f"{stem}.k", at_list, vary=vary)[0]
@@ -167,6 +242,23 @@ def _exports_and_plots(design, cube, law, material, outdir, key, fresh, points):
     paths["cross_section.png"] = _cross_section(design, outdir)
     paths.update(_paper_figures(outdir))
     _stamp(outdir, "exports", key)
+    return paths
+
+
+def _material_decks(material, outdir):
+    """The exports of the material from cells, at the middle of its factors' validity:
+    its compaction law's table (``material.csv``) and the Abaqus/Explicit and
+    Abaqus/Standard decks of the finite-strain material, each with its subroutine."""
+    from .law.export import write_csv
+    from .law.export.vumat import write_umat_fs, write_vumat
+    at = _export_points(material)[0]
+    paths = {}
+    paths["material.csv"], paths["material.csv.json"] = write_csv(
+        material, outdir / "material.csv", at)
+    paths["material_vumat.inp"], paths["vumat_tow.f"] = write_vumat(
+        material, outdir / "material_vumat.inp", at)
+    paths["material_umat_fs.inp"], paths["umat_tow_fs.f"] = write_umat_fs(
+        material, outdir / "material_umat_fs.inp", at)
     return paths
 
 
@@ -345,24 +437,48 @@ def _local_text(law):
 def _report(outdir, cube, law, at, times, material, chk):
     """``outdir/report.md``: the index of the artefacts, the law and the check in words."""
     band = (outdir / "law_band.png").exists() and bool(law.scatter)
-    text = (_report_files(cube, at, times, band) + _report_law(cube, law, band)
-            + _report_check(material, chk))
+    text = (_report_files(cube, at, times, band, material)
+            + _report_law(cube, law, band) + _report_check(material, chk))
     path = outdir / "report.md"
     path.write_text(text)
     return path
 
 
-def _report_files(cube, at, times, band):
+def _report_files(cube, at, times, band, material):
     """The report's head: the design's counts, the timings and the table of files."""
     where = ", ".join(f"{k} = {v:g}" for k, v in at.items())
     band_row = ("| [law_band.png](law_band.png) | the law and its seed-to-seed scatter band "
                 "over the replicate curves |\n") if band else ""
+    cells = "cells" in times
+    if cells:
+        m_at = ", ".join(f"{k} = {v:g}" for k, v in _export_points(material)[0].items())
+        material_rows = (
+            "| [material.json](material.json) | the transverse material identified from "
+            "periodic cells (`transverse_material`: compaction pc(Jt), shear mu(Jt), its "
+            "stiffening; the tangent's check), which the continuum check uses alone |\n"
+            "| [cells_biaxial.nc](cells_biaxial.nc), [cells_uniaxial.nc](cells_uniaxial.nc), "
+            "[cells_shear.nc](cells_shear.nc) | the periodic cells' cubes it is fitted to |\n"
+            f"| [material.csv](material.csv) (+ [sidecar](material.csv.json)) | its "
+            f"compaction law (biaxial cells) at {m_at} |\n"
+            "| [material_vumat.inp](material_vumat.inp) + [vumat_tow.f](vumat_tow.f), "
+            "[material_umat_fs.inp](material_umat_fs.inp) + [umat_tow_fs.f](umat_tow_fs.f) "
+            f"| the finite-strain material for Abaqus/Explicit and /Standard at {m_at} "
+            "(one element, mm-s-tonne) |\n")
+    else:
+        material_rows = (
+            "| [material.json](material.json) | the material law the continuum check uses: "
+            "the core stress vs strain, or for tows in a die the pressure law again |\n"
+            "| [material.csv](material.csv), [material.k](material.k), "
+            "[material.inp](material.inp) | its exports, same formats and units as above |\n")
+    timing = (f"sweep {times['sweep']:.1f} s, "
+              + (f"periodic cells {times['cells']:.1f} s, " if cells else "")
+              + f"fit {times['fit']:.1f} s,\nexports and plots "
+              f"{times['exports_and_plots']:.1f} s, continuum check {times['check']:.1f} s.")
     return f"""# multiscale_tow run
 
 Design: {cube.attrs.get('design_kind')} with {cube.attrs['points_done']} points done,
 {cube.attrs['points_failed']} failed, {cube.attrs['points_not_run']} not run.
-Timings here: sweep {times['sweep']:.1f} s, fit {times['fit']:.1f} s,
-exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['check']:.1f} s.
+Timings here: {timing}
 
 ## Files
 
@@ -377,9 +493,7 @@ exports and plots {times['exports_and_plots']:.1f} s, continuum check {times['ch
 | [cross_section.png](cross_section.png) | Fig. 4 of the design's middle point: filaments coloured by how far they moved from a uniform compression, the coating belt |
 | [fit_curves.png](fit_curves.png) | the law against the micro curves (held-out points open) |
 | [fit_cv.png](fit_cv.png) | cross-validated error per model |
-| [material.json](material.json) | the material law the continuum check uses: the core stress vs strain, or for tows in a die the pressure law again |
-| [material.csv](material.csv), [material.k](material.k), [material.inp](material.inp) | its exports, same formats and units as above |
-| [check.nc](check.nc) | continuum check: meso vs micro force curves and errors per held-out point |
+{material_rows}| [check.nc](check.nc) | continuum check: meso vs micro force curves and errors per held-out point |
 | [check.png](check.png) | the check's curves and errors |
 {band_row}| [fig4_cross_section.png](fig4_cross_section.png), [fig5_force.png](fig5_force.png), [fig6_coating.png](fig6_coating.png) | the paper's square scene (Figs. 4–6: the seed's rigid contacts with the sizing bond; its near-linear Fig. 5 is the expected outcome) |
 
@@ -429,6 +543,8 @@ Nonlinearity: over {nl['points']} design points, the median of (tangent at 4–5
 def _report_check(material, chk):
     """The report's continuum check section and the paper's figures."""
     from .meso.check import error_text, identification_text, summary_table
+    if material.transverse_material:
+        return _report_cells_check(material, chk)
     if material.target == "pressure":
         material_what = ("plate pressure: in a die every column is compressed alike "
                          "(uniaxial strain), so the whole tow is the volume element")
@@ -463,10 +579,39 @@ force, at points no fit saw, against the micro force:
 ```
 
 ![check](check.png)
+""" + _PAPER_FIGURES
 
+
+_PAPER_FIGURES = """
 ## The paper's square scene (Figs. 4–6)
 
 ![Fig. 4](fig4_cross_section.png)
 ![Fig. 5](fig5_force.png)
 ![Fig. 6](fig6_coating.png)
 """
+
+
+def _report_cells_check(material, chk):
+    """The continuum check section of a material identified from periodic cells."""
+    from .law.cell_material import material_text
+    from .meso.check import error_text, summary_table
+    lateral = chk.attrs.get("lateral")
+    return f"""## Continuum check
+
+The material (`material.json`) is {material_text(material)}. It is fitted to periodic
+cells only (no walls, plates or belt), so every point of the tow cube is held out: the
+finite-strain meso model (linear triangles, the tow's {"rectangle between the die's walls"
+if lateral == "die" else "outline"}, the material alone at the tow's own factor values,
+no whole-tow factor) is pressed by a rigid plate up to {100 * chk.attrs['strain_max_checked']:.3g} %
+strain ({chk.attrs['strain_limit']}). Its plate force against the micro force:
+**{error_text(chk)}** (goal ≤ 10 %){_converged_text(chk)}.{_noise_text(chk)}
+A small tow's walls, plates and belt carry force that a periodic cell has not
+(docs/cell.md, the representative size): on tows of a few hundred filaments the material
+alone is expected well below them.
+
+```
+{summary_table(chk)}
+```
+
+![check](check.png)
+""" + _PAPER_FIGURES

@@ -59,6 +59,7 @@ class Design:
     sensitivity: bool = False                # rerun each point to measure its force spread
     replicates: int = 0                      # packing seeds per point (0: no replicate dimension)
     base_file: str = ""                      # the base scene file ("" for an inline [base])
+    cells: Any = None                        # periodic-cell tests ([cells]: sweep.cells.CellTests)
 
     # -- construction -------------------------------------------------------------
     @classmethod
@@ -76,7 +77,8 @@ class Design:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise DesignError(f"design is not valid TOML: {exc}") from None
-        known = {"kind", "base", "factors", "samples", "seed", "sensitivity", "replicates"}
+        known = {"kind", "base", "factors", "samples", "seed", "sensitivity", "replicates",
+                 "cells"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise DesignError(f"unknown design key {unknown[0]!r}; allowed: {', '.join(sorted(known))}")
@@ -143,6 +145,10 @@ class Design:
                      samples=int(samples), seed=int(seed), text=text, sensitivity=sens,
                      replicates=int(reps), base_file=base_file)
         design.check_points()
+        if "cells" in data:
+            from dataclasses import replace
+            from .cells import CellTests
+            design = replace(design, cells=CellTests.from_table(data["cells"], design))
         return design
 
     @classmethod
