@@ -118,3 +118,17 @@ def design_file(tmp_path):
         path.write_text(small_design(factors, **options) if text is None else text)
         return path
     return write
+
+
+def rerun_reuses(cmd, out, *words):
+    """Run ``cmd`` again: it succeeds, says each of ``words``, and rewrites no file of
+    ``out`` but the report."""
+    import subprocess
+    mtimes = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    assert second.returncode == 0, second.stderr
+    for w in words:
+        assert w in second.stderr, (w, second.stderr)
+    for name, t in mtimes.items():
+        if name != "report.md":
+            assert (out / name).stat().st_mtime_ns == t, name

@@ -3,7 +3,7 @@ import re
 import subprocess
 import sys
 
-from tests.conftest import small_design
+from tests.conftest import rerun_reuses, small_design
 
 TINY = small_design("aspect_ratio = [1.5, 2.0, 3.0]\nfiber_modulus = [230e9, 400e9]")
 
@@ -27,13 +27,7 @@ def test_run_produces_every_artefact_and_reuses_them(tmp_path, design_file):
         assert chk.attrs["lateral"] == "free" and int(chk.attrs["identified"]) == 0
         assert bool((chk.material_factor == 1).all())
     assert "the core law is the material as it is" in report
-    mtimes = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
-    second = subprocess.run(cmd, capture_output=True, text=True)
-    assert second.returncode == 0, second.stderr
-    assert "nothing to do" in second.stderr and "reusing" in second.stderr
-    for name, t in mtimes.items():
-        if name != "report.md":
-            assert (out / name).stat().st_mtime_ns == t, name
+    rerun_reuses(cmd, out, "nothing to do", "reusing")
 
 
 def _mtimes(out):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from multiscale_tow.sweep import Design, DesignError
+from tests.conftest import rerun_reuses
 from multiscale_tow.sweep.cells import PATHS, CellTests, cell_designs
 
 TOW = """kind = "grid"
@@ -125,10 +126,4 @@ def test_run_identifies_the_material_from_cells_and_checks_it_alone(tmp_path):
         assert chk.attrs["held_out_points"].startswith("all")
         assert np.isfinite(chk.max_relative_force_error).all()
     assert "fitted to periodic\ncells only" in report
-    mtimes = {p.name: p.stat().st_mtime_ns for p in out.iterdir() if p.is_file()}
-    second = subprocess.run(cmd, capture_output=True, text=True)
-    assert second.returncode == 0, second.stderr
-    assert "reusing" in second.stderr and "same cells" in second.stderr
-    for name, t in mtimes.items():
-        if name != "report.md":
-            assert (out / name).stat().st_mtime_ns == t, name
+    rerun_reuses(cmd, out, "reusing", "same cells")
