@@ -17,6 +17,12 @@ element and its pressure is the material's stress. The material law goes through
 FiPy continuum check on the held-out points (``check.nc``, ``check.png``) and is
 exported alongside (``material.*``).
 
+A design with a ``[cells]`` table (:mod:`.sweep.cells`, the default design has one)
+also sweeps periodic cells of its physics on three paths (``cells_*.nc``); the material
+identified from them (``law.cell_material.fit_material``) is then ``material.json``,
+exported as the finite-strain material (``material_vumat.inp``, ``material_umat_fs.inp``
+with their subroutines, ``material.csv``) and checked alone on every tow of the cube.
+
 Also written: the paper's square scene as Figs. 4–6 (``fig4_cross_section.png``,
 ``fig5_force.png``, ``fig6_coating.png``: the seed's rigid contacts with the sizing
 bond, whose near-linear curve is the expected outcome), the law with the seed-to-seed

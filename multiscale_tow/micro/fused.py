@@ -29,7 +29,7 @@ import numpy as np
 from . import kernels
 from .forces import KINK_BAND
 
-__all__ = ["FusedPlan", "plan_for", "ENABLED"]
+__all__ = ["FusedPlan", "applies", "plan_for", "ENABLED"]
 
 #: the fused pass is used where it applies (False: always the numpy path; the tests
 #: compare the two)
@@ -213,13 +213,17 @@ class FusedPlan:
         return total, force, comp, compp
 
 
+def applies(model):
+    """Whether the fused pass serves ``model``: a wavy-law model, with the compiled
+    kernels chosen (numba installed, ``MULTISCALE_TOW_KERNELS`` not ``numpy``)."""
+    return ENABLED and model.wavy is not None and kernels.KERNELS == "numba"
+
+
 def plan_for(model, pairs, rods, pattern, stick):
-    """A :class:`FusedPlan` where the fused pass reproduces the numpy path (a wavy-law
-    model, the compiled kernels in use, the pattern's sets pairs, rods and the stick
+    """A :class:`FusedPlan` where the fused pass reproduces the numpy path
+    (:func:`applies`, and the pattern's sets are the pairs, the rods and the stick
     springs merged into the pairs), else None."""
-    if not ENABLED or model.wavy is None or not kernels.compiled() or not pairs.size:
-        return None
-    if kernels.KERNELS != "numba":
+    if not applies(model) or not pairs.size:
         return None
     expect = [(2, model.bonded.size)] if stick and rods.size else (
         [(1, model.bonded.size)] if stick else [])

@@ -361,9 +361,12 @@ class PlateProblem(PlateKinematics):
         """``(energy or None, gradient, exact components, projected components)`` at
         ``u`` from :mod:`.fused`, or None where it does not apply (it reproduces
         :meth:`_sym_tangent` and :meth:`_sym_gradient` to the bit)."""
+        from . import fused
+        model = self.model
+        if not fused.applies(model):
+            return None
         x = u.reshape(-1, 2)
         pairs = self.pairs(x)
-        model = self.model
         key = getattr(self, "_fused_key", (None, None))
         if key[0] is not pairs or key[1] is not self.rods:
             from .fused import plan_for

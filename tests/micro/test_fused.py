@@ -112,8 +112,8 @@ def test_the_fused_pass_is_not_planned_where_it_does_not_apply(monkeypatch):
     prob = _problem(Scene.paper())
     u = prob.model.X.ravel().copy()
     prob.evaluate(u, energy=True, upper=True)
-    assert prob._fused_plan is None
+    assert not fused.applies(prob.model) and getattr(prob, "_fused_plan", None) is None
     monkeypatch.setattr(kernels, "KERNELS", "numpy")
     prob = _problem(die())
     prob.evaluate(_state(prob, 1), energy=True, upper=True)
-    assert prob._fused_plan is None
+    assert not fused.applies(prob.model) and getattr(prob, "_fused_plan", None) is None
