@@ -280,6 +280,9 @@ def _run(args):
           file=sys.stderr)
     cube = open_cube(paths["cube.nc"])
     status = _points_status("run", cube, paths["cube.nc"])
+    for name in sorted(n for n in paths if n.startswith("cells_")):
+        # a failed cell is a failed point too (the material is fitted without it)
+        status = max(status, _points_status("run", open_cube(paths[name]), paths[name]))
     if status == 0 and "check.nc" in paths:
         chk = open_netcdf(paths["check.nc"], "check result")
         if int(chk.attrs.get("meso_failed", 0)):

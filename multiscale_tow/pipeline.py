@@ -119,6 +119,8 @@ def run_pipeline(design=None, outdir="multiscale-tow-out", workers=None, progres
     t0 = time.perf_counter()
     at, at_list, vary = _export_points(law)
     paths = {"cube.nc": cube_path, "law.json": law_path, "material.json": mat_path}
+    if cells is not None:
+        paths.update({f"cells_{p}.nc": outdir / f"cells_{p}.nc" for p in cells[1]})
     paths.update(_exports_and_plots(design, cube, law, material, outdir, key, fresh,
                                     (at, at_list, vary)))
     times["exports_and_plots"] = time.perf_counter() - t0

@@ -127,3 +127,22 @@ def test_run_identifies_the_material_from_cells_and_checks_it_alone(tmp_path):
         assert np.isfinite(chk.max_relative_force_error).all()
     assert "fitted to periodic\ncells only" in report
     rerun_reuses(cmd, out, "reusing", "same cells")
+
+
+def test_a_failed_cell_makes_run_exit_as_a_failed_point(tmp_path, monkeypatch, capsys):
+    """``run`` exits 3 where a cell failed, as where a tow failed (the material is fitted
+    without it, and everything else is written)."""
+    import xarray as xr
+
+    import multiscale_tow.pipeline as pipeline
+    from multiscale_tow.cli import EXIT_FAILED_POINTS, main
+    attrs = {"points_done": 4, "points_failed": 0, "points_not_run": 0}
+    cube, cell = tmp_path / "cube.nc", tmp_path / "cells_shear.nc"
+    v = xr.DataArray(np.zeros(2), dims="strain", coords={"strain": [0.0, 0.1]})
+    data = {k: v for k in ("force", "converged", "width", "volume_fraction")}
+    xr.Dataset(data, attrs=attrs).to_netcdf(cube)
+    xr.Dataset(data, attrs=dict(attrs, points_done=3, points_failed=1)).to_netcdf(cell)
+    monkeypatch.setattr(pipeline, "run_pipeline", lambda *a, **k: (
+        {"cube.nc": cube, "cells_shear.nc": cell, "report.md": tmp_path / "report.md"}, {}))
+    assert main(["run", "-o", str(tmp_path), "-q"]) == EXIT_FAILED_POINTS
+    assert "cells_shear.nc" in capsys.readouterr().err
