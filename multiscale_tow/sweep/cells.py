@@ -147,7 +147,8 @@ def cell_designs(design, tests: CellTests) -> dict:
                        else (tests.strain, tests.increments))
         scene = base.replace({
             "tow.semi_axes": [half, half], "tow.shape": "rectangle", "tow.symmetry": "full",
-            "tow.packing": "random", "coating.thickness": 0.0, "contact.plate_friction": 0.0,
+            "tow.packing": "random", "tow.filaments": "", "coating.thickness": 0.0,
+            "contact.plate_friction": 0.0,
             "loading.lateral": "periodic", "loading.path": path,
             "loading.final_strain": strain, "loading.increments": inc})
         text = (f'# periodic cells on the {path} path, from the [cells] table of a tow '
