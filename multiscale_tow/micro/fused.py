@@ -14,9 +14,9 @@ Every number is computed by the same operations in the same order as the numpy p
 and the sums by the same compiled products, so the two paths agree to the bit
 (``tests/micro/test_fused.py`` compares energies, gradients and tangents, and whole
 solves). One exception keeps numpy: the coating rods' energy has a cube (``s ** 3``)
-whose numpy rounding a compiled loop does not reproduce, so it is evaluated by the
-numpy formula from the loop's separations (a hundred rods, only where the energy is
-asked for).
+whose numpy rounding a compiled loop does not reproduce, so it is
+:func:`.forces.coating_rod` of the loop's separations (a hundred rods, only where the
+energy is asked for).
 
 It runs where :mod:`.kernels` runs compiled (numba); otherwise the numpy path does.
 """
@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from . import kernels
-from .forces import KINK_BAND
+from .forces import KINK_BAND, coating_rod
 
 __all__ = ["FusedPlan", "applies", "plan_for", "ENABLED"]
 
@@ -39,7 +39,7 @@ ENABLED = True
 def _loop(x, pi, pj, psj, pw, shift, cell, g0, ksep, d_law, w_law, c_bend, g_c, k_law,
           xi, wt, energy, a1, b1, full, d_model, ri, rj, rsj, rw, rs_ref, rod_k, ratio,
           band, nb, r0, nrm, k_t, s, phi, dphi, ddphi, rx, ry, comp, compp, force,
-          wphi, rod_s, rod_sharp, stick_e):
+          wphi, rod_s, stick_e):
     m0 = pi.shape[0]
     m1 = ri.shape[0]
     floor = 1e-12 * d_model
@@ -107,7 +107,6 @@ def _loop(x, pi, pj, psj, pw, shift, cell, g0, ksep, d_law, w_law, c_bend, g_c, 
         ramp = min(max((eps + band) / (2 * band), 0.0), 1.0)
         factor = (ratio + (1.0 - ratio) * ramp) * rod_k
         dfactor = ((1.0 - ratio) / (2 * band) if abs(eps) < band else 0.0) * rod_k
-        rod_sharp[n] = (1.0 if eps > 0 else ratio) * rod_k
         deps = sn / (sr * sr)
         dp = factor * eps
         ddp = (factor + dfactor * eps) * deps
@@ -175,8 +174,7 @@ class FusedPlan:
         m0, m1 = pairs.size, rods.size
         self._out = dict(s=np.empty(m0), phi=np.empty(m0), dphi=np.empty(m0),
                          ddphi=np.empty(m0), rx=np.empty(m0), ry=np.empty(m0),
-                         wphi=np.empty(m0), rod_s=np.empty(m1), rod_sharp=np.empty(m1),
-                         stick_e=np.empty(self.nb))
+                         wphi=np.empty(m0), rod_s=np.empty(m1), stick_e=np.empty(self.nb))
         self.n_comp = 3 * (m0 + m1)
         self.n_force = 2 * (m0 + m1)
 
@@ -196,7 +194,7 @@ class FusedPlan:
               float(model.rod_stiffness), float(model.scene.coating.compression_ratio),
               KINK_BAND, self.nb, self.r0, self.nrm, float(model.k_t), o["s"], o["phi"],
               o["dphi"], o["ddphi"], o["rx"], o["ry"], comp, compp, force, o["wphi"],
-              o["rod_s"], o["rod_sharp"], o["stick_e"])
+              o["rod_s"], o["stick_e"])
         total = None
         if energy:
             from .model import _sum
@@ -204,9 +202,8 @@ class FusedPlan:
             if self.pi.size:
                 total += _sum(o["wphi"])
             if self.ri.size:
-                s, s_ref = o["rod_s"], self.rs_ref
-                phi = o["rod_sharp"] * ((s ** 3 / 3 - s_ref * s_ref * s)
-                                        / (2 * s_ref * s_ref) + s_ref / 3)
+                phi = coating_rod(o["rod_s"], self.rs_ref, float(model.rod_stiffness),
+                                  float(model.scene.coating.compression_ratio))[0]
                 total += _sum(self.rw * phi)
             if self.nb:
                 total += _sum(o["stick_e"])

@@ -219,6 +219,12 @@ class Model:
         return s < self.d * (1 - 1e-9) if beyond_round_off else s < self.d
 
     @property
+    def sticks(self):
+        """Whether the bonded pairs carry the stick spring k_t (a third interaction set,
+        after the pairs and the coating rods)."""
+        return bool(self.k_t > 0 and self.sizing_bond and self.bonded.size)
+
+    @property
     def interaction_range(self):
         """Centre distance beyond which a non-bonded pair feels nothing [m]."""
         return self.d + (self.wavy.height if self.wavy is not None else 0.0)
@@ -323,7 +329,7 @@ class Model:
         for elems, terms in ((pairs, self.pair_terms), (rods, self.rod_terms)):
             if elems.size:
                 total += _sum(elems.w * terms(elems, x, energy=True)[2])
-        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+        if self.sticks:
             bp = self.bonded
             total += _sum(bp.w * (0.5 * self.k_t * self.stick_terms(bp, x)[1] ** 2))
         return total
@@ -352,7 +358,7 @@ class Model:
                 parts.append(part)
             wd = w * dphi
             sets.append((elems, np.stack([wd * tx, wd * ty], axis=1), k3))
-        if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+        if self.sticks:
             bp = self.bonded
             n, slip = self.stick_terms(bp, x, r_bonded)
             if energy:
@@ -435,7 +441,7 @@ class Model:
                     r, s, _, dphi, _ = fn(elems, x, energy=False)[:5]
                     terms.append((elems, r, dphi, np.maximum(s, 1e-12 * self.d)))
             stick = None
-            if self.k_t > 0 and self.sizing_bond and self.bonded.size:
+            if self.sticks:
                 bp = self.bonded
                 n, slip = self.stick_terms(bp, x)
                 stick = (n, slip, self.separation(bp, x))

@@ -370,7 +370,7 @@ class PlateProblem(PlateKinematics):
         key = getattr(self, "_fused_key", (None, None))
         if key[0] is not pairs or key[1] is not self.rods:
             from .fused import plan_for
-            stick = bool(model.k_t > 0 and model.sizing_bond and model.bonded.size)
+            stick = model.sticks
             elems = [e for e in (pairs, self.rods) if e.size] + ([model.bonded] if stick
                                                                   else [])
             skey = getattr(self, "_sym_key", (None, None))
@@ -397,10 +397,15 @@ class PlateProblem(PlateKinematics):
         """The :class:`~.sparsity.UpperTangent` of a fused pass (as :meth:`_sym_tangent`)."""
         pattern = self._sym_pattern
         self.ordering = pattern.perm
-        x = u.reshape(-1, 2)
-        pairs = self._fused_key[0]
         T = pattern.constrained(matvec(pattern.scatter, fused[3] if projected else fused[2]),
                                 self.free, self.stiffness_scale)
+        return self._kept_near(T, pattern, self._fused_key[0], u.reshape(-1, 2))
+
+    def _kept_near(self, T, pattern, pairs, x):
+        """``T`` with its ``near`` slots (the factoriser's kept structure) at ``x``.
+        (The closure holds the dropped slots, not T: a cycle through T would keep every
+        tangent's values alive until the garbage collector ran, measured 1.4 GB peak
+        instead of 0.5 GB on the 24K random tow.)"""
         dropped = T.dropped
         T.near = lambda: pattern.near_slots(self.model, pairs, x.copy(), dropped)
         return T
@@ -446,12 +451,7 @@ class PlateProblem(PlateKinematics):
         pattern = self._sym_pattern
         self.ordering = pattern.perm
         T = pattern.tangent([k3 for _, _, k3 in sets], self.free, self.stiffness_scale)
-        # (the closure holds the dropped slots, not T: a cycle through T would keep
-        # every tangent's values alive until the garbage collector ran, measured
-        # 1.4 GB peak instead of 0.5 GB on the 24K random tow)
-        dropped = T.dropped
-        T.near = lambda: pattern.near_slots(self.model, pairs, x.copy(), dropped)
-        return e, sets, T
+        return e, sets, self._kept_near(T, pattern, pairs, x)
 
     def _sym_gradient(self, sets):
         """The gradient of ``Model.gradient`` (the same terms; summed in another

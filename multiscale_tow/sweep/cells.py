@@ -59,15 +59,16 @@ def _error(msg):
 
 @dataclass(frozen=True)
 class CellTests:
-    """What a design's ``[cells]`` table asks for (see the module's table)."""
+    """What a design's ``[cells]`` table asks for (see the module's table); the fields
+    without a default follow the tow design (:meth:`from_table`)."""
     fiber_modulus: tuple
     volume_fraction: tuple
+    strain: float
+    increments: int
+    biaxial_strain: float
+    biaxial_increments: int
     filaments: int = 250
     replicates: int = 3
-    strain: float = 0.25
-    increments: int = 25
-    biaxial_strain: float = 0.15
-    biaxial_increments: int = 15
     shear_degree: int = 2
 
     @classmethod
