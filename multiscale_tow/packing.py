@@ -21,7 +21,7 @@ from scipy.spatial import Delaunay, cKDTree
 from .scene import Scene, SceneError
 
 __all__ = ["square", "hexagonal", "random", "periodic", "from_csv", "filaments", "mirror",
-           "boundary_loop"]
+           "boundary_loop", "covered_fraction"]
 
 PLANE_TOL = 1e-9  #: fraction of d within which a centre lies on a symmetry plane
 #: smallest gap at rest of a random packing with wavy contacts, in waviness heights: a
@@ -164,6 +164,39 @@ def periodic(width, height, d, volume_fraction, seed=0, max_sweeps=4000, min_gap
     raise SceneError(f"tow.volume_fraction = {volume_fraction}: the periodic packer found "
                      f"no overlap-free arrangement of {n} filaments in {max_sweeps} sweeps"
                      "; lower the volume fraction")
+
+
+def covered_fraction(x, d, lower, upper, nodes=256):
+    """The share of the window ``lower`` ≤ (x, y) ≤ ``upper`` [m] that discs of diameter
+    ``d`` [m] centred at ``x`` (n, 2) cover: the fibre volume fraction of a packing
+    there (overlaps counted twice, as a packing has none).
+
+    A bed between walls is sparse within about a diameter of each wall, so the volume
+    fraction of its interior (a window a few diameters inside the walls) exceeds the
+    bed's nominal one. Each disc's area in the window is ∫ of its chord's length in
+    the window over x, exact for a disc inside it and to the ``nodes``-point midpoint
+    rule in the angle (about 1e-6 of a disc) for one the window's edges cut.
+
+    >>> import numpy as np
+    >>> d = 1.0
+    >>> round(covered_fraction(np.array([[0.0, 0.0]]), d, (0.0, 0.0), (1.0, 1.0)), 6)
+    0.19635
+    """
+    x = np.asarray(x, float).reshape(-1, 2)
+    (x1, y1), (x2, y2) = (tuple(map(float, c)) for c in (lower, upper))
+    if not (d > 0 and x2 > x1 and y2 > y1):
+        raise ValueError(f"covered_fraction needs d > 0 and upper > lower, got d = {d}, "
+                         f"lower = {lower}, upper = {upper}")
+    r = d / 2
+    a = np.clip((x1 - x[:, 0]) / r, -1.0, 1.0)
+    b = np.clip((x2 - x[:, 0]) / r, -1.0, 1.0)
+    keep = (b > a) & (x[:, 1] + r > y1) & (x[:, 1] - r < y2)
+    ta, tb, cy = np.arcsin(a[keep]), np.arcsin(b[keep]), x[keep, 1][:, None]
+    t = ta[:, None] + (tb - ta)[:, None] * (np.arange(nodes) + 0.5) / nodes
+    half = r * np.cos(t)                            # the half chord at u = cx + r sin t
+    chord = np.clip(np.minimum(cy + half, y2) - np.maximum(cy - half, y1), 0.0, None)
+    area = (chord * half).sum(axis=1) * (tb - ta) / nodes      # du = r cos t dt
+    return float(area.sum() / ((x2 - x1) * (y2 - y1)))
 
 
 def _relaxed_periodic(x, box, d, max_sweeps, min_gap):

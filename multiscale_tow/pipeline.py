@@ -613,9 +613,14 @@ if lateral == "die" else "outline"}, the material alone at the tow's own factor 
 no whole-tow factor) is pressed by a rigid plate up to {100 * chk.attrs['strain_max_checked']:.3g} %
 strain ({chk.attrs['strain_limit']}). Its plate force against the micro force:
 **{error_text(chk)}** (goal ≤ 10 %){_converged_text(chk)}.{_noise_text(chk)}
-A small tow's walls, plates and belt carry force that a periodic cell has not
-(docs/cell.md, the representative size): on tows of a few hundred filaments the material
-alone is expected well below them.
+A small tow's walls, plates and belt carry force that a periodic cell has not, so on
+tows of a few hundred filaments the material alone is expected well below them. Measured
+on the default design's physics in a die (docs/cell.md, "Walls and belt, apart"): the
+filaments leave a layer about 0.4 diameters thick empty along each wall, so a tow's
+interior is denser than its nominal Vf0 (0.556 inside a tow of 250 filaments), and the
+walls alone carry 2.8–3.1 times the cell's pressure at 5–20 % strain; the belt, tying
+the rows along the plates, doubles that and more (6.9 times at 30 %). At 1,000
+filaments the two are 1.4–1.8 and 1.2–1.9 times, at 4,000 1.4–1.5 and 1.2–1.4.
 
 ```
 {summary_table(chk)}

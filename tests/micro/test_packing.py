@@ -136,3 +136,43 @@ def test_the_outline_of_a_few_filaments_is_their_hull_counter_clockwise(x):
     p = x[loop]
     area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
     assert area > 0
+
+
+@pytest.mark.parametrize("h", [-0.2, 0.1, 0.3, 0.45])
+def test_the_covered_fraction_of_a_cut_disc_is_its_circular_segment(h):
+    """A unit disc cut by a window edge at a distance h from its centre covers the
+    segment r² acos(h/r) − h √(r² − h²), whichever edge (x or y) cuts it."""
+    import math
+    r = 0.5
+    segment = r * r * math.acos(h / r) - h * math.sqrt(r * r - h * h)
+    area = 2 * (2 - h)
+    by_y = packing.covered_fraction([[0.0, 0.0]], 1.0, (-1, h), (1, 2)) * area
+    by_x = packing.covered_fraction([[0.0, 0.0]], 1.0, (h, -1), (2, 1)) * area
+    assert by_y == pytest.approx(segment, rel=5e-5)
+    assert by_x == pytest.approx(segment, rel=1e-5)
+
+
+def test_the_covered_fraction_of_a_square_lattice_is_its_volume_fraction():
+    """Whole periods of a square lattice of pitch p cover π d² / (4 p²) of a window,
+    wherever the window's edges cut the discs (here through their centres)."""
+    p = 1.3
+    g = np.arange(-5, 6) * p
+    x = np.array([(a, b) for a in g for b in g])
+    got = packing.covered_fraction(x, 1.0, (-2 * p, -3 * p), (2 * p, p))
+    assert got == pytest.approx(np.pi / (4 * p * p), rel=1e-6)
+
+
+def test_a_random_bed_between_walls_is_denser_inside_than_on_average():
+    """The packer keeps centres d/2 from the walls of a rectangle: the bed's interior
+    (3 d inside them) is denser than its nominal volume fraction."""
+    d, a, b = 7e-6, 0.2e-3, 0.05e-3
+    x = packing.random(a, b, d, 0.5, seed=0, quarter=False, shape="rectangle")
+    nominal = packing.covered_fraction(x, d, (-a, -b), (a, b))
+    assert nominal == pytest.approx(len(x) * np.pi * d * d / 4 / (4 * a * b), rel=1e-9)
+    inside = packing.covered_fraction(x, d, (-a + 3 * d, -b + 3 * d), (a - 3 * d, b - 3 * d))
+    assert inside > 1.03 * nominal
+
+
+def test_the_covered_fraction_refuses_an_empty_window():
+    with pytest.raises(ValueError, match="upper > lower"):
+        packing.covered_fraction([[0.0, 0.0]], 1.0, (0, 0), (0, 1))
