@@ -621,8 +621,9 @@ interior is denser than its nominal Vf0 (0.556 inside a tow of 250 filaments), a
 walls alone carry 2.8–3.1 times the cell's pressure at 5–20 % strain; the belt, tying
 the rows along the plates, doubles that and more (6.9 times at 30 %). At 1,000
 filaments the two are 1.4–1.8 and 1.2–1.9 times, at 4,000 1.4–1.5 and 1.2–1.4. Without
-the belt, on die tows of 4,000 filaments, the default design's material is within
-7–14 % at 5–20 % strain (docs/cell.md, "The material alone on tows without a belt").
+the belt, on tows of 4,000 filaments, the default design's material is within 2–14 % of
+free tows and 14–18 % of die tows by this measure (docs/cell.md, "The material alone on
+tows without a belt").
 
 ```
 {summary_table(chk)}
