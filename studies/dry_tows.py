@@ -40,7 +40,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from free_shapes import cli  # noqa: E402
+from free_shapes import FIBRE_AND_CONTACT, SOLVER, cli  # noqa: E402
 
 D = 7e-6
 VF0 = 0.5
@@ -60,24 +60,12 @@ volume_fraction = 0.5
 symmetry = "full"
 shape = "{shape}"
 
-[base.fiber]
-modulus = 234e9
-
-[base.contact]
-law = "wavy"
-waviness_height = 1.9369e-6
-waviness_span = 6.779e-4
-
+""" + FIBRE_AND_CONTACT + """
 [base.coating]
 thickness = 0.0                      # no belt, as the periodic cells
 modulus = 3e9
 
-[base.solver]
-method = "minimise"
-max_iterations = 400
-predictor = "tangent"
-descent = "projected"
-
+""" + SOLVER + """
 [base.loading]
 lateral = "{lateral}"
 final_strain = 0.25

@@ -37,6 +37,23 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+#: the default design's wavy-fibre physics and its solver, as TOML sections of a design
+#: (``studies/dry_tows.py`` writes them too)
+FIBRE_AND_CONTACT = """[base.fiber]
+modulus = 234e9
+
+[base.contact]
+law = "wavy"
+waviness_height = 1.9369e-6
+waviness_span = 6.779e-4
+"""
+SOLVER = """[base.solver]
+method = "minimise"
+max_iterations = 400
+predictor = "tangent"
+descent = "projected"
+"""
+
 DESIGN = """# free-sided wavy tows, {shape}s: aspect ratios 3, 4.5 and 6 (4.5 held out by the fit)
 kind = "grid"
 replicates = {replicates}
@@ -49,24 +66,12 @@ volume_fraction = 0.5
 symmetry = "full"
 shape = "{shape}"
 
-[base.fiber]
-modulus = 234e9
-
-[base.contact]
-law = "wavy"
-waviness_height = 1.9369e-6
-waviness_span = 6.779e-4
-
+""" + FIBRE_AND_CONTACT + """
 [base.coating]
 thickness = 0.5e-6
 modulus = 3e9
 
-[base.solver]
-method = "minimise"
-max_iterations = 400
-predictor = "tangent"
-descent = "projected"
-
+""" + SOLVER + """
 [base.loading]
 final_strain = 0.2
 increments = 20
