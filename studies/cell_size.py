@@ -50,11 +50,16 @@ def cell(n, seed, path="uniaxial"):
         "loading.lateral": "periodic", "loading.path": path}))
 
 
+def _half_thickness(n):
+    """b [m] of the die tow of about ``n`` filaments at Vf0: 2a × 2b = 4 a b, a = 4 b."""
+    return math.sqrt(n * math.pi * D * D / 4 / VF0 / 16)
+
+
 def die(n, seed, belt=True):
     """The default design's base tow (aspect 4, in a die, with its 0.5 µm / 3 GPa belt,
     or dry without ``belt``) of about ``n`` filaments."""
     from multiscale_tow.scene import Scene
-    b = math.sqrt(n * math.pi * D * D / 4 / VF0 / 16)   # 2a x 2b = 4 a b, a = 4 b
+    b = _half_thickness(n)
     return Scene.paper().replace(dict(_PHYSICS, **{
         "tow.semi_axes": [4 * b, b], "tow.seed": seed,
         "coating.thickness": 0.5e-6 if belt else 0.0,
@@ -66,15 +71,16 @@ def dry(n, seed):
     return die(n, seed, belt=False)
 
 
-def interior_vf0(scene, margin=2.0):
+def interior_vf0(scene, x=None, margin=2.0):
     """The die tow's initial volume fraction ``margin`` diameters inside its walls and
     plates (``packing.covered_fraction``): above the nominal Vf0 by the sparse layer
-    the walls leave."""
+    the walls leave. ``x``: the reference centres (a solve's ``x_reference``,
+    ``y_reference``); by default the scene's packing."""
     from multiscale_tow import packing
     a, b = scene.tow.semi_axes
     m = margin * D
-    return packing.covered_fraction(packing.filaments(scene), D, (-a + m, -b + m),
-                                    (a - m, b - m))
+    return packing.covered_fraction(packing.filaments(scene) if x is None else x, D,
+                                    (-a + m, -b + m), (a - m, b - m))
 
 
 def interior_vf_end(ds, margin=2.0):
@@ -94,11 +100,12 @@ def wall_layer(n, interior):
     """The thickness δ [diameters] of the layer along the die tow's walls and plates
     that its filaments leave empty, if its interior's volume fraction held up to the
     walls: N a_f = interior · (A − P δ), A = 2a × 2b and P = 2 (2a + 2b), a = 4b."""
-    b = math.sqrt(n * math.pi * D * D / 4 / VF0 / 16)
+    b = _half_thickness(n)
     return (1 - VF0 / interior) * (16 * b * b) / (20 * b) / D
 
 
 def run_one(kind, scene, n, seed):
+    import numpy as np
     from multiscale_tow.micro.solve import solve
     if kind != "cell":
         scene = scene.replace({"output.fields": ["force", "coating", "positions"]})
@@ -108,8 +115,9 @@ def run_one(kind, scene, n, seed):
         ds = solve(scene, progress=False)
     wall = time.perf_counter() - t0
     p = -ds.stress_yy if kind == "cell" else ds.force / ds.width
-    extra = {} if kind == "cell" else {"interior_vf0": interior_vf0(scene),
-                                       "interior_vf_end": interior_vf_end(ds)}
+    extra = {} if kind == "cell" else {
+        "interior_vf0": interior_vf0(scene, np.c_[ds.x_reference, ds.y_reference]),
+        "interior_vf_end": interior_vf_end(ds)}
     return {"kind": kind, "filaments": int(ds.attrs["filaments_full_tow"]), "target": n,
             **extra,
             "seed": seed, "status": ds.attrs["status"],
