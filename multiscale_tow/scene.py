@@ -134,7 +134,7 @@ class Solver:
     max_cutbacks: int = 8                    #: halvings of an increment before giving up
     predictor: str = "secant"                #: secant | constant | tangent
     method: str = "newton"                   #: newton (nearest equilibrium) | minimise (energy descent)
-    linear_solver: str = "auto"              #: auto (qdldl if installed) | qdldl | superlu
+    linear_solver: str = "auto"              #: auto (qdldl if installed) | qdldl | superlu | pardiso
     line_search: bool = True                 #: energy back-tracking
     stability: bool = True                   #: inertia of the tangent at each increment
     descent: str = "projected"               #: minimise on an indefinite tangent: projected | projected_kept | shifted
@@ -171,7 +171,7 @@ _CHOICES = {
     ("solver", "predictor"): ("secant", "constant", "tangent"),
     ("solver", "method"): ("newton", "minimise"),
     ("solver", "descent"): ("shifted", "projected", "projected_kept"),
-    ("solver", "linear_solver"): ("auto", "qdldl", "superlu"),
+    ("solver", "linear_solver"): ("auto", "qdldl", "superlu", "pardiso"),
 }
 _OUTPUT_FIELDS = ("force", "coating", "positions")
 

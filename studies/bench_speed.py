@@ -15,8 +15,12 @@ The die case is ``studies/cell_size.py``'s ``die(n, seed)`` (the default design'
 tow, aspect 4, its belt, scaled to about n filaments; at 250 it is the base scene),
 the cell case its ``cell(n, seed)`` (a square periodic cell in uniaxial strain, no belt).
 
+``--linear-solvers auto pardiso`` runs this checkout's cases once with each
+``solver.linear_solver`` (PARDISO: the ``pardiso`` extra) and gives their ratios.
+
 Run: ``python studies/bench_speed.py [--sizes 250 1000] [--kinds die cell]
-[--before DIR] [--repeat 3] [--seed 0] [--json F.json]``. Prints a Markdown table.
+[--before DIR] [--linear-solvers auto ...] [--repeat 3] [--seed 0] [--json F.json]``.
+Prints a Markdown table.
 """
 from __future__ import annotations
 
@@ -41,7 +45,7 @@ import cell_size
 import multiscale_tow
 from multiscale_tow.micro.solve import solve
 kind, n, seed = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-scene = getattr(cell_size, kind)(n, seed)
+scene = getattr(cell_size, kind)(n, seed).replace({"solver.linear_solver": sys.argv[5]})
 t1 = time.perf_counter()
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -59,23 +63,25 @@ print(json.dumps({"package": multiscale_tow.__file__, "solve_s": t2 - t1, "befor
 """
 
 
-def run_case(kind, n, code, seed):
+def run_case(kind, n, code, seed, linear_solver="auto", label=None):
     """One solve in a fresh process, of this checkout's code (``code`` None) or of the
-    checkout at ``code``."""
+    checkout at ``code``, with ``solver.linear_solver`` set to ``linear_solver``."""
     here = os.path.dirname(os.path.abspath(__file__))
     # the checkout's package first on the path, and the child started outside any
     # checkout (``python -c`` puts its working directory ahead of PYTHONPATH)
     env = dict(os.environ, PYTHONPATH=os.path.abspath(code or os.path.join(here, "..")))
     t0, b0 = time.perf_counter(), busy_s()
     with tempfile.TemporaryDirectory() as cwd:
-        out = subprocess.run([sys.executable, "-c", CHILD, here, kind, str(n), str(seed)],
+        out = subprocess.run([sys.executable, "-c", CHILD, here, kind, str(n), str(seed),
+                              linear_solver],
                              env=env, capture_output=True, text=True, cwd=cwd)
     wall = time.perf_counter() - t0
     if out.returncode != 0:
         raise SystemExit(f"{kind} {n} ({code or 'this checkout'}) failed:\n"
                          f"{out.stderr[-2000:]}")
     row = json.loads(out.stdout.strip().splitlines()[-1])
-    row.update(kind=kind, target=n, code="before" if code else "this", process_s=wall,
+    row.update(kind=kind, target=n, code=label or ("before" if code else "this"),
+               process_s=wall,
                load=(busy_s() - b0) / wall)
     return row
 
@@ -98,17 +104,24 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write every run's row here")
+    ap.add_argument("--linear-solvers", nargs="+", default=["auto"],
+                    choices=["auto", "qdldl", "superlu", "pardiso"],
+                    help="run this checkout's cases with each of these "
+                         "solver.linear_solver values (the rows say which)")
     args = ap.parse_args(argv)
     rows, summary = [], []
-    codes = {"this": None, **({"before": args.before} if args.before else {})}
+    solvers = args.linear_solvers
+    codes = {("this" if len(solvers) == 1 else f"this, {ls}"): (None, ls) for ls in solvers}
+    if args.before:
+        codes["before"] = (args.before, "auto")
     for kind in args.kinds:
         for n in args.sizes:
             # the checkouts alternate run by run: a change of the machine's speed during
             # the benchmark falls on both
             runs = {k: [] for k in codes}
             for _ in range(args.repeat):
-                for k, code in codes.items():
-                    runs[k].append(run_case(kind, n, code, args.seed))
+                for k, (code, ls) in codes.items():
+                    runs[k].append(run_case(kind, n, code, args.seed, ls, k))
             for k in codes:
                 rows += runs[k]
                 med = {f: statistics.median(r[f] for r in runs[k])
@@ -133,13 +146,19 @@ def main(argv=None):
                 p = exponent([r["filaments"] for r in sel], [r["solve_s"] for r in sel])
                 print(f"\nscaling ({kind}, {k}): solve time ∝ N^{p:.2f} over "
                       f"{[r['filaments'] for r in sel]} filaments")
+    # each variant against the first of this checkout, and this checkout against before
+    first = next(iter(codes))
+    pairs = [(k, first) for k in codes if k not in (first, "before")]
     if args.before:
-        for kind in args.kinds:
-            for n in args.sizes:
+        pairs.append((first, "before"))
+    for kind in args.kinds:
+        for n in args.sizes:
+            for one, other in pairs:
                 b, a = (next(r for r in summary if r["kind"] == kind and r["target"] == n
-                             and r["code"] == k) for k in ("this", "before"))
-                print(f"\n{kind} {n}: this / before solve time {b['solve_s'] / a['solve_s']:.2f}, "
-                      f"process {b['process_s'] / a['process_s']:.2f}; end force "
+                             and r["code"] == k) for k in (one, other))
+                print(f"\n{kind} {n}: {one} / {other} solve time "
+                      f"{b['solve_s'] / a['solve_s']:.2f}, process "
+                      f"{b['process_s'] / a['process_s']:.2f}; end force "
                       f"{b['force_end']:.6g} vs {a['force_end']:.6g} N/m")
     if args.json:
         with open(args.json, "w") as fh:

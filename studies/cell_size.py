@@ -104,7 +104,7 @@ def wall_layer(n, interior):
     return (1 - VF0 / interior) * (16 * b * b) / (20 * b) / D
 
 
-def run_one(kind, scene, n, seed):
+def run_one(kind, scene, n, seed, progress=False):
     import numpy as np
     from multiscale_tow.micro.solve import solve
     if kind != "cell":
@@ -112,7 +112,7 @@ def run_one(kind, scene, n, seed):
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        ds = solve(scene, progress=False)
+        ds = solve(scene, progress=progress)
     wall = time.perf_counter() - t0
     p = -ds.stress_yy if kind == "cell" else ds.force / ds.width
     extra = {} if kind == "cell" else {
@@ -121,6 +121,7 @@ def run_one(kind, scene, n, seed):
     return {"kind": kind, "filaments": int(ds.attrs["filaments_full_tow"]), "target": n,
             **extra,
             "seed": seed, "status": ds.attrs["status"],
+            "linear_solver": ds.attrs["linear_solver"],
             "converged": int(ds.converged.sum()), "increments": int(ds.strain.size - 1),
             "wall_s": round(wall, 2), "newton_iterations": int(ds.newton_iterations.sum()),
             "pressure_kPa": {f"{e:.2f}": float(p.sel(strain=e, method="nearest")) / 1e3
@@ -222,7 +223,13 @@ def main(argv=None):
     ap.add_argument("--kinds", nargs="+", default=["cell"], choices=KINDS,
                     help="the periodic cell, the die tow of the same count, that tow "
                          "without its belt (dry)")
-    ap.add_argument("--out", help="write the rows as JSON here")
+    ap.add_argument("--out", help="write the rows as JSON here (after every solve)")
+    ap.add_argument("--linear-solver", default="auto",
+                    choices=("auto", "qdldl", "superlu", "pardiso"),
+                    help="solver.linear_solver of every solve (pardiso: the pardiso "
+                         "extra, for cells of thousands of filaments)")
+    ap.add_argument("--progress", action="store_true",
+                    help="a progress bar per solve (on standard error)")
     ap.add_argument("--table", nargs="+", metavar="F.json",
                     help="print the table of rows written before (no solve)")
     ap.add_argument("--belt-figure", metavar="PNG",
@@ -242,13 +249,14 @@ def main(argv=None):
             for kind, make in (("cell", cell), ("die", die), ("dry", dry)):
                 if kind not in args.kinds:
                     continue
-                row = run_one(kind, make(n, seed), n, seed)
+                scene = make(n, seed).replace({"solver.linear_solver": args.linear_solver})
+                row = run_one(kind, scene, n, seed, progress=args.progress)
                 print(json.dumps(row), flush=True)
                 rows.append(row)
+                if args.out:            # nothing lost when a long run is stopped
+                    with open(args.out, "w") as f:
+                        json.dump(rows, f, indent=1)
     print(table(rows))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(rows, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -13,10 +13,15 @@ factorisers (``solver.linear_solver``):
   needs no new analysis), so a new tangent costs only the numeric factorisation (3 ms
   against SuperLU's 52 ms for the 24,000 dofs of a 12K random tow);
 * ``"superlu"`` (the pure-scipy fallback): SuperLU in the problem's ordering with
-  diagonal pivoting (``U``'s diagonal is then ``D``).
+  diagonal pivoting (``U``'s diagonal is then ``D``);
+* ``"pardiso"`` (opt-in, the ``pardiso`` extra): Intel MKL's supernodal LDLᵀ with a
+  nested-dissection ordering and its inertia (:mod:`.pardiso`), its symbolic analysis
+  kept like qdldl's: 1.9× faster on a periodic cell of 4,000 filaments, slower on a
+  tow of 250. It gives no factor ``L`` to start the kept direction of negative
+  curvature from, so the exact tangent is factorised more often.
 
 A tangent that is not symmetric (slipping friction) always goes to SuperLU's LU; a
-zero pivot in qdldl falls back to SuperLU too.
+zero pivot in qdldl, or a perturbed pivot in PARDISO, falls back to SuperLU too.
 
 :class:`_Curvature` keeps a direction of negative curvature of the exact tangent
 between iterations of the projected energy descent, so that an indefinite tangent is
@@ -70,12 +75,18 @@ class Factoriser:
     :func:`inertia`; ``solver.solve(b)``."""
 
     def __init__(self, kind="auto"):
-        if kind not in ("auto", "qdldl", "superlu"):
-            raise ValueError(f"linear solver {kind!r}: choose auto, qdldl or superlu")
+        if kind not in ("auto", "qdldl", "superlu", "pardiso"):
+            raise ValueError(f"linear solver {kind!r}: choose auto, qdldl, superlu or "
+                             "pardiso")
         self.kind = self.requested = kind
         self._solver = None
         self._key = None
-        if kind != "superlu":
+        if kind == "pardiso":
+            from . import pardiso
+            if not pardiso.available():
+                raise ImportError(pardiso.MISSING)
+            self._pardiso = pardiso
+        elif kind != "superlu":
             try:
                 import qdldl
                 self._qdldl = qdldl
@@ -125,6 +136,8 @@ class Factoriser:
         """qdldl's numeric factorisation of ``upper`` (a new solver, or an update of the
         kept symbolic analysis): ``(solver, negative pivots)``, or None (the solver
         dropped) on a zero pivot, a non-finite pivot or a failed factorisation."""
+        if self.kind == "pardiso":
+            return self._pardiso_numeric(upper)
         try:
             if self._solver is None:
                 self._solver = self._qdldl.Solver(upper, upper=True)
@@ -138,6 +151,19 @@ class Factoriser:
             self._solver = None
             return None
         return self._solver, int(np.count_nonzero(d < 0))
+
+    def _pardiso_numeric(self, upper):
+        """:meth:`_numeric` with PARDISO (a new analysis where the solver was dropped)."""
+        try:
+            if self._solver is None:
+                self._solver = self._pardiso.PardisoLDL(upper)
+        except RuntimeError:
+            return None
+        nneg = self._solver.factorise(upper.data)
+        if nneg is None:
+            self._solver = None
+            return None
+        return self._solver, nneg
 
     def _upper(self, T, diag_shift, symmetric):
         """qdldl on an ``UpperTangent``: the symbolic analysis (AMD ordering,

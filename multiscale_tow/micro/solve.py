@@ -73,7 +73,8 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
                     status=status, message=message, rupture_strain=steps.rupture_strain,
                     wall_time=time.perf_counter() - t0)
     kind = getattr(getattr(steps.prob, "factoriser", None), "kind", "superlu")
-    ds.attrs["linear_solver"] = ("qdldl" if steps.fallbacks or kind in ("auto", "qdldl")
+    ds.attrs["linear_solver"] = ("pardiso" if kind == "pardiso" else "qdldl"
+                                 if steps.fallbacks or kind in ("auto", "qdldl")
                                  else "superlu")
     # increments that the LDLᵀ path could not solve and SuperLU then did (or not)
     ds.attrs["superlu_fallback_increments"] = ",".join(map(str, steps.fallbacks))
@@ -88,6 +89,11 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
 def _options(scene):
     """The Newton options of the scene's ``solver`` table."""
     s = scene.solver
+    if s.linear_solver == "pardiso":
+        from . import pardiso
+        if not pardiso.available():
+            from ..scene import SceneError
+            raise SceneError(pardiso.MISSING)
     return NewtonOptions(tolerance=s.tolerance, max_iterations=s.max_iterations,
                          line_search=s.line_search, stability=s.stability, method=s.method,
                          linear_solver=s.linear_solver,
@@ -355,10 +361,11 @@ def _tangent_start(prob, u0, u1, opts):
 
 
 def _fall_back(prob, opts):
-    """True when the increment was solved with qdldl (so SuperLU is left to try)."""
+    """True when the increment was solved with qdldl or PARDISO (so SuperLU is left to
+    try)."""
     factor = getattr(prob, "factoriser", None)
     return (opts.linear_solver != "superlu" and factor is not None
-            and factor.kind in ("auto", "qdldl"))
+            and factor.kind in ("auto", "qdldl", "pardiso"))
 
 
 #: iterations of energy descent when it takes over: a rearranging packing (a snap-through,

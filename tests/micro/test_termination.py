@@ -77,7 +77,13 @@ def test_factorisers_agree():
         ref = inertia(Factoriser._shifted(K, shift))[1]
         solver, nneg = fac(K, shift)
         assert nneg == ref and nneg > 0
-        # and the solve is the same
+        # and both solve the same system: to round-off in its residual, and to what
+        # its conditioning allows in the solution (the shifted mechanism has a
+        # condition number of 3.7e9: eps × cond = 4e-7; measured differences 8e-8 to
+        # 1e-6 of the largest entry, depending on the CPU's BLAS kernels)
+        Ks = Factoriser._shifted(K, shift)
         x = solver.solve(g)
-        y = inertia(Factoriser._shifted(K, shift))[0].solve(g)
-        np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-9 * np.abs(y).max())
+        y = inertia(Ks)[0].solve(g)
+        for z in (x, y):
+            assert np.linalg.norm(Ks @ z - g) <= 1e-7 * np.linalg.norm(g)
+        np.testing.assert_allclose(x, y, rtol=0, atol=2e-5 * np.abs(y).max())

@@ -1,0 +1,150 @@
+"""The symmetric indefinite LDLᵀ of Intel MKL's PARDISO, for large tangents
+(``solver.linear_solver = "pardiso"``, the ``pardiso`` extra).
+
+PARDISO (``mtype = -2``: real symmetric indefinite) orders the matrix by nested
+dissection (METIS), factorises it by supernodes with Bunch–Kaufman pivoting inside
+them and reports the inertia: the number of negative eigenvalues (``iparm(23)``).
+Where it had to perturb a pivot (``iparm(14) > 0``) the factor is of a nearby matrix
+and its count is not an inertia; :meth:`PardisoLDL.factorise` then says so and the
+factoriser takes SuperLU for that tangent, as it does for a zero pivot of qdldl.
+
+The symbolic analysis (ordering and the supernodes' structure) is kept per structure
+like qdldl's; a new tangent of that structure costs one numeric factorisation. On the
+8,000-dof tangent of a 4,000-filament periodic cell at 30 % strain it took 8.3 ms
+against qdldl's 24.9 ms, and the whole cell's solve 80 s against 153 s (same forces to
+the digits printed; ``docs/benchmarks.md``). On a tow of 250 filaments it is slower
+than qdldl (a call's overhead against a tangent of 500 dofs), so ``"auto"`` stays
+qdldl: a result then does not depend on which libraries are installed.
+
+The library comes from the ``mkl`` wheel, found by ``pypardiso`` (or at the path in
+``PYPARDISO_MKL_RT``). It runs on one thread unless ``MKL_NUM_THREADS`` says
+otherwise, so that a sweep's workers do not share their cores.
+
+>>> import scipy.sparse as sp
+>>> if available():
+...     upper = sp.triu(sp.diags([2.0, -1.0, 3.0]), format="csc")
+...     print(PardisoLDL(upper).factorise(upper.data))
+... else:
+...     print(1)
+1
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["PardisoLDL", "available", "MISSING"]
+
+#: what a scene that asks for PARDISO without the library is told
+MISSING = ("solver.linear_solver = 'pardiso' needs Intel MKL's PARDISO: pip install "
+           "'multiscale_tow[pardiso]' (the mkl and pypardiso wheels, x86-64 only)")
+
+_PARDISO = None        # the library's pardiso function, once loaded
+
+
+def _load():
+    """The ``pardiso`` entry of MKL's runtime library (loaded once), or None."""
+    global _PARDISO
+    if _PARDISO is None:
+        try:
+            import pypardiso
+            lib = pypardiso.PyPardisoSolver().libmkl
+        except (ImportError, OSError):
+            return None
+        fn = lib.pardiso
+        fn.restype = None
+        if "MKL_NUM_THREADS" not in os.environ:
+            lib.MKL_Set_Num_Threads(ctypes.c_int(1))
+        _PARDISO = fn
+    return _PARDISO
+
+
+def available():
+    """Whether MKL's PARDISO can be loaded."""
+    return _load() is not None
+
+
+_INT = ctypes.POINTER(ctypes.c_int32)
+_DOUBLE = ctypes.POINTER(ctypes.c_double)
+
+
+class PardisoLDL:
+    """The LDLᵀ of symmetric matrices of one structure, given by their upper triangle
+    in CSC (``upper``: sorted indices, every diagonal entry stored).
+
+    ``factorise(data)`` factorises the matrix of that structure with the values
+    ``data`` (in ``upper``'s order) and returns its number of negative eigenvalues, or
+    None where PARDISO perturbed a pivot or failed; ``solve(b)`` solves with the last
+    factor. The structure is analysed on construction (no values are factorised)."""
+
+    def __init__(self, upper):
+        fn = _load()
+        if fn is None:
+            raise ImportError(MISSING)
+        self._fn = fn
+        n = self.n = upper.shape[0]
+        # PARDISO reads the upper triangle by rows: the CSR of the same triangle, and
+        # where each of its entries is in the CSC data
+        at = sp.csc_matrix((np.arange(upper.nnz, dtype=float), upper.indices, upper.indptr),
+                           shape=upper.shape).tocsr()
+        at.sort_indices()
+        self._order = at.data.astype(np.int64)
+        self._ia = at.indptr.astype(np.int32)
+        self._ja = at.indices.astype(np.int32)
+        self._a = np.zeros(upper.nnz)
+        self._pt = np.zeros(64, dtype=np.int64)      # PARDISO's handle
+        iparm = self._iparm = np.zeros(64, dtype=np.int32)
+        iparm[0] = 1            # the values below, not the defaults
+        iparm[1] = 2            # nested dissection (METIS)
+        iparm[9] = 8            # perturb pivots below 1e-8 (then: not an inertia)
+        iparm[20] = 1           # Bunch–Kaufman 1×1 and 2×2 pivots
+        iparm[34] = 1           # zero-based indices
+        self._perm = np.zeros(0, dtype=np.int32)
+        self._zeros = np.zeros(n)
+        self._analysed = False
+        if self._call(11, self._zeros) is None:
+            raise RuntimeError("PARDISO's symbolic analysis failed")
+        self._analysed = True
+
+    def _call(self, phase, b):
+        """One PARDISO call of ``phase`` with right-hand side ``b``: x, or None on an
+        error."""
+        x = np.zeros_like(b)
+        err = ctypes.c_int32(0)
+        one = ctypes.c_int32(1)
+        self._fn(self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), ctypes.byref(one),
+                 ctypes.byref(one), ctypes.byref(ctypes.c_int32(-2)),
+                 ctypes.byref(ctypes.c_int32(phase)), ctypes.byref(ctypes.c_int32(self.n)),
+                 self._a.ctypes.data_as(_DOUBLE), self._ia.ctypes.data_as(_INT),
+                 self._ja.ctypes.data_as(_INT), self._perm.ctypes.data_as(_INT),
+                 ctypes.byref(one), self._iparm.ctypes.data_as(_INT),
+                 ctypes.byref(ctypes.c_int32(0)), b.ctypes.data_as(_DOUBLE),
+                 x.ctypes.data_as(_DOUBLE), ctypes.byref(err))
+        return x if err.value == 0 else None
+
+    def factorise(self, data):
+        """The number of negative eigenvalues of the matrix with ``data``, or None."""
+        np.take(data, self._order, out=self._a)
+        if not np.all(np.isfinite(self._a)) or self._call(22, self._zeros) is None:
+            return None
+        if self._iparm[13] > 0:                     # perturbed pivots: no inertia
+            return None
+        return int(self._iparm[22])
+
+    def solve(self, b):
+        """x with A x = b, A the last matrix factorised."""
+        b = np.ascontiguousarray(b, dtype=float)
+        x = self._call(33, b)
+        if x is None:
+            return np.full_like(b, np.nan)
+        return x
+
+    def __del__(self):
+        if getattr(self, "_analysed", False):
+            try:
+                self._call(-1, self._zeros)      # release PARDISO's memory
+            except Exception:                    # (the library gone at exit)
+                pass

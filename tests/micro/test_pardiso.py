@@ -1,0 +1,111 @@
+"""PARDISO's LDLᵀ (``solver.linear_solver = "pardiso"``): its inertia against dense
+eigenvalues, its solves, its kept analysis, and whole solves against qdldl's.
+
+MKL is an optional extra of several hundred MB: these tests skip without it, except
+with ``MULTISCALE_TOW_REQUIRE_PARDISO=1`` (CI's environment with the extra), where a
+missing library fails them. The refusal without the library runs everywhere."""
+import os
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from multiscale_tow.micro import pardiso
+
+
+@pytest.fixture
+def mkl():
+    if not pardiso.available():
+        if os.environ.get("MULTISCALE_TOW_REQUIRE_PARDISO", "") not in ("", "0"):
+            pytest.fail("MKL's PARDISO is required (MULTISCALE_TOW_REQUIRE_PARDISO=1)")
+        pytest.skip("MKL's PARDISO is not installed (the pardiso extra)")
+    return pardiso
+
+
+def _tangent_like(n, seed, negative):
+    """A sparse symmetric matrix of 2 × 2 blocks on a random graph (a tangent's
+    pattern), shifted so that ``negative`` eigenvalues are below zero."""
+    rng = np.random.default_rng(seed)
+    nodes = n // 2
+    i = rng.integers(0, nodes, 4 * nodes)
+    j = (i + rng.integers(1, 12, 4 * nodes)) % nodes
+    rows, cols, vals = [], [], []
+    for a, b in zip(i, j):
+        k = rng.normal(size=(2, 2))
+        k = k @ k.T
+        for (p, q, s) in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+            for r in range(2):
+                for c in range(2):
+                    rows.append(2 * p + r)
+                    cols.append(2 * q + c)
+                    vals.append(s * k[r, c])
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(n, n)).toarray()
+    # (a random positive diagonal lifts the graph's rigid modes apart)
+    A = 0.5 * (A + A.T) + np.diag(rng.uniform(0.5, 1.5, n))
+    ev = np.linalg.eigvalsh(A)
+    assert negative == 0 or ev[negative] - ev[negative - 1] > 1e-3
+    # the shift between the negative-th and the next eigenvalue
+    shift = 0.5 * (ev[negative - 1] + ev[negative]) if negative else ev[0] - 1.0
+    A -= shift * np.eye(n)
+    return A
+
+
+@pytest.mark.parametrize("seed, negative", [(0, 0), (1, 1), (2, 7), (3, 40)])
+def test_the_inertia_is_the_count_of_negative_eigenvalues(mkl, seed, negative):
+    A = _tangent_like(200, seed, negative)
+    upper = sp.triu(sp.csc_matrix(A), format="csc")
+    upper.sort_indices()
+    ldl = mkl.PardisoLDL(upper)
+    assert ldl.factorise(upper.data) == int(np.sum(np.linalg.eigvalsh(A) < 0)) == negative
+    b = np.random.default_rng(seed).normal(size=200)
+    x = ldl.solve(b)
+    assert np.linalg.norm(A @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(A)
+
+
+def test_new_values_in_the_kept_structure_are_a_new_factor(mkl):
+    A, B = _tangent_like(120, 4, 0), _tangent_like(120, 4, 3)
+    ua = sp.triu(sp.csc_matrix(A), format="csc")
+    ub = sp.triu(sp.csc_matrix(B), format="csc")
+    assert np.array_equal(ua.indices, ub.indices)
+    kept = mkl.PardisoLDL(ua)
+    assert kept.factorise(ua.data) == 0
+    assert kept.factorise(ub.data) == 3
+    b = np.arange(120.0)
+    np.testing.assert_allclose(kept.solve(b), np.linalg.solve(B, b), rtol=1e-8, atol=1e-12)
+
+
+def test_a_singular_matrix_has_no_inertia(mkl):
+    # a zero pivot is perturbed: the count would be of another matrix
+    upper = sp.csc_matrix(np.triu(np.array([[1.0, 1.0], [1.0, 1.0]])))
+    assert mkl.PardisoLDL(upper).factorise(upper.data) is None
+
+
+def test_a_die_tow_solves_to_qdldls_forces(mkl):
+    import multiscale_tow as mt
+    scene = mt.Scene.paper().replace({
+        "tow.semi_axes": [60e-6, 15e-6], "tow.packing": "random", "tow.symmetry": "full",
+        "tow.shape": "rectangle", "contact.law": "wavy",
+        "contact.waviness_height": 1.9369e-6, "contact.waviness_span": 6.779e-4,
+        "solver.method": "minimise", "solver.descent": "projected",
+        "solver.predictor": "tangent", "loading.lateral": "die",
+        "loading.final_strain": 0.1, "loading.increments": 10})
+    ref = mt.solve(scene, progress=False)
+    got = mt.solve(scene.replace({"solver.linear_solver": "pardiso"}), progress=False)
+    assert got.attrs["linear_solver"] == "pardiso"
+    assert got.attrs["message"] == ref.attrs["message"] == "all increments converged"
+    assert got.attrs["superlu_fallback_increments"] == ""
+    # the same equilibria: the factorisations differ by round-off only
+    peak = float(np.abs(ref["force"]).max())
+    assert peak > 0
+    np.testing.assert_allclose(got["force"].values, ref["force"].values, rtol=0,
+                               atol=1e-8 * peak)
+
+
+def test_asking_for_pardiso_without_it_is_refused_with_the_install_line(monkeypatch):
+    import multiscale_tow as mt
+    from multiscale_tow.scene import SceneError
+    monkeypatch.setattr(pardiso, "_load", lambda: None)
+    scene = mt.Scene.paper().replace({"solver.linear_solver": "pardiso",
+                                      "loading.increments": 2})
+    with pytest.raises(SceneError, match=r"multiscale_tow\[pardiso\]"):
+        mt.solve(scene, progress=False)
