@@ -16,8 +16,8 @@ factorisers (``solver.linear_solver``):
   diagonal pivoting (``U``'s diagonal is then ``D``);
 * ``"pardiso"`` (opt-in, the ``pardiso`` extra): Intel MKL's supernodal LDLᵀ with a
   nested-dissection ordering and its inertia (:mod:`.pardiso`), its symbolic analysis
-  kept like qdldl's: 1.9× faster on a periodic cell of 4,000 filaments, slower on a
-  tow of 250. It gives no factor ``L`` to start the kept direction of negative
+  kept like qdldl's: 1.4–1.9× faster on a periodic cell of 4,000 filaments, 1.3–1.7×
+  slower on die tows of 250–4,000 filaments. It gives no factor ``L`` to start the kept direction of negative
   curvature from, so the exact tangent is factorised more often.
 
 A tangent that is not symmetric (slipping friction) always goes to SuperLU's LU; a

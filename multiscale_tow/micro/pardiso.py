@@ -12,9 +12,10 @@ The symbolic analysis (ordering and the supernodes' structure) is kept per struc
 like qdldl's; a new tangent of that structure costs one numeric factorisation. On the
 8,000-dof tangent of a 4,000-filament periodic cell at 30 % strain it took 8.3 ms
 against qdldl's 24.9 ms, and the whole cell's solve 80 s against 153 s (same forces to
-the digits printed; ``docs/benchmarks.md``). On a tow of 250 filaments it is slower
-than qdldl (a call's overhead against a tangent of 500 dofs), so ``"auto"`` stays
-qdldl: a result then does not depend on which libraries are installed.
+the digits printed; 108 s against 149 s in fresh processes; ``docs/benchmarks.md``).
+On die tows of 250–4,000 filaments it is 1.3–1.7 times slower than qdldl (their
+tangents factorise as bands with little fill), so ``"auto"`` stays qdldl: a result
+then does not depend on which libraries are installed.
 
 The library comes from the ``mkl`` wheel, found by ``pypardiso`` (or at the path in
 ``PYPARDISO_MKL_RT``). It runs on one thread unless ``MKL_NUM_THREADS`` says
