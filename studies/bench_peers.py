@@ -24,9 +24,9 @@ own rest gap (the wavy law's g₀ is the pair's reference gap where that is belo
 waviness height) and the sizing bond's pairs carry a tangential stick spring, which no
 stock bond style has (docs/benchmarks.md).
 
-Run: ``python studies/bench_peers.py [--sizes 250 1000] [--seeds 3] [--final-strain
-0.3] [--time-limit S] [--json out.json]``. ``--time-limit`` stops the scipy descent
-of one case after S seconds (the strains it reached are reported).
+Run: ``python studies/bench_peers.py [--sizes 250 1000] [--seeds 3] [--first-seed 0]
+[--final-strain 0.3] [--time-limit S] [--json out.json]``. ``--time-limit`` stops the
+scipy descent of one case after S seconds (the strains it reached are reported).
 """
 from __future__ import annotations
 
@@ -176,6 +176,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[250, 1000])
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="the packing seeds are FIRST .. FIRST + SEEDS - 1")
     ap.add_argument("--final-strain", type=float, default=None,
                     help="compress to this strain (default: the scene's 0.3), in 1 %% "
                          "increments")
@@ -189,7 +191,7 @@ def main(argv=None):
     solve(cell_size.die(40, 0).replace({"loading.increments": 2}), progress=False)  # imports
     rows = []
     for n in args.sizes:
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             scene = cell_size.die(n, seed)
             if args.final_strain is not None:
                 scene = scene.replace({"loading.final_strain": args.final_strain,

@@ -147,8 +147,9 @@ def table(rows):
                 v = np.array([r["pressure_kPa"][f"{e:.2f}"] for r in done])
                 m = v.mean()
                 means[(kind, n, e)] = m
-                sd = v.std(ddof=1) / m if len(v) > 1 else float("nan")
-                cells.append(f"{m:.3g} ± {100 * sd:.0f} %")
+                # (one seed has no scatter: the mean alone, never "± nan")
+                cells.append(f"{m:.3g} ± {100 * v.std(ddof=1) / m:.0f} %" if len(v) > 1
+                             else f"{m:.3g}")
             inner = [r["interior_vf0"] for r in done if "interior_vf0" in r]
             end = [r["interior_vf_end"] for r in done if "interior_vf_end" in r]
             wall = float(np.median([r["wall_s"] for r in done]))

@@ -62,3 +62,14 @@ def test_the_belt_figure_is_drawn(tmp_path):
     path = tmp_path / "belt.png"
     mod.belt_figure(path, n=100)
     assert path.stat().st_size > 10_000
+
+
+def test_one_seed_has_a_mean_and_no_scatter():
+    mod = load_study("cell_size")
+    text = mod.table([_row("cell", 16000, 0, [0.3, 0.9, 7.0, 140.0]),
+                      _row("cell", 4000, 0, [0.29, 0.88, 7.25, 144.0]),
+                      _row("cell", 4000, 1, [0.29, 0.88, 7.25, 144.0])])
+    assert "nan" not in text
+    assert "| cell | 16000 | 1 | 0.3 | 0.9 | 7 | 140 | – | – | – |" in text
+    # the mean's move from 4,000 to 16,000, by hand: 0.3 / 0.29 - 1 = 3.4 %
+    assert "cell mean 4000 -> 16000: 5% 3.4 %, 10% 2.3 %, 20% 3.4 %, 30% 2.8 %" in text
