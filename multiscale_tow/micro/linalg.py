@@ -17,8 +17,9 @@ factorisers (``solver.linear_solver``):
 * ``"pardiso"`` (opt-in, the ``pardiso`` extra): Intel MKL's supernodal LDLᵀ with a
   nested-dissection ordering and its inertia (:mod:`.pardiso`), its symbolic analysis
   kept like qdldl's: 1.4–1.9× faster on a periodic cell of 4,000 filaments, 1.3–1.7×
-  slower on die tows of 250–4,000 filaments. It gives no factor ``L`` to start the kept direction of negative
-  curvature from, so the exact tangent is factorised more often.
+  slower on die tows of 250–4,000 filaments. It gives no factor ``L`` to start the
+  kept direction of negative curvature from, so the exact tangent is factorised more
+  often.
 
 A tangent that is not symmetric (slipping friction) always goes to SuperLU's LU; a
 zero pivot in qdldl, or a perturbed pivot in PARDISO, falls back to SuperLU too.
