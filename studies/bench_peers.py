@@ -80,7 +80,10 @@ def scipy_descent(scene, time_limit=np.inf):
     last = {}
 
     def fun(v):
-        e, g = prob.energy(v), prob.gradient(v)
+        # energy and gradient from one pass of the compiled evaluation where it applies
+        # (the same numbers as ``prob.energy`` and ``prob.gradient``, which call it too)
+        both = prob._fused(v, True) if prob.frictionless else None
+        e, g = (both[0], both[1]) if both is not None else (prob.energy(v), prob.gradient(v))
         last["x"], last["g"] = v.copy(), g
         return e, g
 
