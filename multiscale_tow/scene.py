@@ -141,6 +141,7 @@ class Solver:
     snap_refinement: int = 0                 #: halvings of a step that snaps through (0: off)
     snap_tolerance: float = 0.02             #: dissipated / plate work that marks a snap-through
     release_residual: float = 1e-2           #: residual below which plates and walls let go of what they pull (0: at convergence only)
+    saddle_escape: bool = False              #: projected descent: scale the step along the unstable mode of a saddle
 
     def __post_init__(self):
         _check_section("solver", self)
@@ -427,7 +428,7 @@ class Scene:
 #: scene keys added after designs were first fingerprinted, with the value that gives
 #: the results from before them (``Scene.to_toml(identity=True)`` leaves them out there)
 LATER_KEYS = {("contact", "waviness_envelope"): 1.0, ("loading", "path"): None,
-              ("solver", "release_residual"): 0.0}
+              ("solver", "release_residual"): 0.0, ("solver", "saddle_escape"): False}
 _NONE = object()
 
 #: optional keys (``None``: absent) -> the value that meant "absent" in scene files

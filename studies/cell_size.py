@@ -15,6 +15,7 @@ of the kinds at a size.
 
     python studies/cell_size.py [--sizes 250 1000 4000] [--seeds 3] [--first-seed 0]
                                 [--kinds cell die dry] [--out F.json] [--table F.json ...]
+                                [--linear-solver pardiso] [--saddle-escape]
     python studies/cell_size.py --belt-figure belt.png
 
 (``--first-seed`` splits one size's seeds over several processes; ``--table`` joins
@@ -122,6 +123,7 @@ def run_one(kind, scene, n, seed, progress=False):
             **extra,
             "seed": seed, "status": ds.attrs["status"],
             "linear_solver": ds.attrs["linear_solver"],
+            "saddle_escape": bool(scene.solver.saddle_escape),
             "converged": int(ds.converged.sum()), "increments": int(ds.strain.size - 1),
             "wall_s": round(wall, 2), "newton_iterations": int(ds.newton_iterations.sum()),
             "pressure_kPa": {f"{e:.2f}": float(p.sel(strain=e, method="nearest")) / 1e3
@@ -229,6 +231,9 @@ def main(argv=None):
                     choices=("auto", "qdldl", "superlu", "pardiso"),
                     help="solver.linear_solver of every solve (pardiso: the pardiso "
                          "extra, for cells of thousands of filaments)")
+    ap.add_argument("--saddle-escape", action="store_true",
+                    help="solver.saddle_escape = true for every solve (the projected "
+                         "descent's step scaled along a saddle's unstable mode)")
     ap.add_argument("--progress", action="store_true",
                     help="a progress bar per solve (on standard error)")
     ap.add_argument("--table", nargs="+", metavar="F.json",
@@ -250,7 +255,8 @@ def main(argv=None):
             for kind, make in (("cell", cell), ("die", die), ("dry", dry)):
                 if kind not in args.kinds:
                     continue
-                scene = make(n, seed).replace({"solver.linear_solver": args.linear_solver})
+                scene = make(n, seed).replace({"solver.linear_solver": args.linear_solver,
+                                               "solver.saddle_escape": args.saddle_escape})
                 row = run_one(kind, scene, n, seed, progress=args.progress)
                 print(json.dumps(row), flush=True)
                 rows.append(row)

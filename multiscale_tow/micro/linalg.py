@@ -241,6 +241,12 @@ CURVATURE_MARGIN = 1e-11
 #: direction, then power iterations on (projected)⁻¹ (negative part)
 CURVATURE_TRIES = 3
 
+#: saddle escape (:meth:`_Curvature.escape`): power iterations from the kept direction
+#: towards the packing's most unstable mode relative to the projected tangent
+ESCAPE_POWER = 1
+#: ... and the smallest |μ| its scaling divides by (at most 1 / ESCAPE_FLOOR = 100×)
+ESCAPE_FLOOR = 1e-2
+
 
 def _dot(a, b):
     """a · b without BLAS: OpenBLAS runs a dot product of more than 10,000 entries on
@@ -268,10 +274,12 @@ class _Curvature:
     matrix-vector product, a power iteration a triangular solve more.
     """
 
-    def __init__(self, scale):
+    def __init__(self, scale, escape=False):
         self.scale = scale
+        self.escape_on = escape  # scale the projected step along the unstable mode
         self.v = None           # unit direction, in dof order
         self.certified = self.factorised = 0     # counts (read by the tests)
+        self.escaped = 0        # projected steps scaled along an unstable mode
         self._upper = None      # (pattern, csc matrix of its upper triangle)
 
     def _upper_times(self, T, v):
@@ -283,6 +291,43 @@ class _Curvature:
         U = self._upper[1]
         U.data = T.data
         return matvec(U, v)
+
+    def _times(self, T, v, Uv=None):
+        """``K v`` of an upper tangent (``Uv``: ``U v`` if known)."""
+        if Uv is None:
+            Uv = self._upper_times(T, v)
+        return Uv + rmatvec(self._upper[1], v) - T.data[T.pattern.diag_slot] * v
+
+    def escape(self, lu, K, Kp, shift, rhs, step, v, power=ESCAPE_POWER):
+        """The projected step ``step`` (``lu`` the factor of ``Kp + shift I``, ``rhs``
+        the right-hand side, all in the tangent's order) with its component along the
+        packing's unstable mode scaled up, starting from a direction ``v`` of negative
+        curvature of ``K`` (tangent order; ``power`` iterations ``v ← Kp⁻¹ N v``, or
+        none where ``lu`` is not that factor any more).
+
+        The projected tangent drops the negative part ``N`` of every element, so in a
+        mode where ``vᵀ K v = μ vᵀ Kp v`` with ``μ < 0`` (a saddle the packing leaves)
+        the descent's step grows only by ``1 + |μ|`` an iteration, where ``|μ|`` is a
+        few hundredths: the escape from a saddle then takes tens of iterations. The
+        step's component along ``v`` (in the inner product of ``Kp``) is divided by
+        ``|μ|`` (at least ``ESCAPE_FLOOR``): the step of ``Kp`` with its curvature
+        along ``v`` replaced by ``|vᵀ K v|``, a positive definite rank-one change, so
+        the step still descends (``gᵀ step`` only falls) and the line search and the
+        step cap still hold it."""
+        if not self.escape_on or v is None:
+            return step
+        for _ in range(power):
+            w = v - lu.solve(self._times(K, v))
+            norm = np.sqrt(_dot(w, w))
+            if not np.isfinite(norm) or norm == 0:
+                return step
+            v = w / norm
+        a = _dot(v, self._times(K, v))
+        b = _dot(v, self._times(Kp, v)) + shift * _dot(v, v)
+        if not (a < 0 < b) or -a >= b:
+            return step
+        mu = max(-a / b, ESCAPE_FLOOR)
+        return step + ((1.0 / mu - 1.0) * _dot(v, rhs) / b) * v
 
     def _quadratic(self, T, v, shift, Uv=None):
         """vᵀ (K + shift I) v of an upper tangent (``Uv``: ``U v`` if known)."""
@@ -350,8 +395,10 @@ class _Curvature:
         if found:
             self.certified += 1
             self.v[perm] = v
-            return step, Kp, True
-        # no certificate: the exact tangent's inertia decides
+            return self._counted(self.escape(lu, K, Kp, shift, rhs, step, v), step), Kp, True
+        # no certificate: the exact tangent's inertia decides (the escape's power
+        # iteration first, while ``lu`` is still the projected tangent's factor)
+        escaped = self.escape(lu, K, Kp, shift, rhs, step, v)
         self.factorised += 1
         luK, nnegK = factor(K, shift)
         if luK is not None and nnegK == 0:
@@ -361,4 +408,12 @@ class _Curvature:
             self.start(luK, perm)
         else:
             self.v = None
-        return step, Kp, True
+        if escaped is step and self.v is not None:
+            escaped = self.escape(None, K, Kp, shift, rhs, step, self.v[perm], power=0)
+        return self._counted(escaped, step), Kp, True
+
+    def _counted(self, escaped, step):
+        """``escaped``, counted where the escape scaled the step."""
+        if escaped is not step:
+            self.escaped += 1
+        return escaped

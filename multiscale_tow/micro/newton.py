@@ -61,6 +61,19 @@ on a merit function. Two methods:
   round-off on whole paths). Measured on the 12K random tow: 418 factorisation
   calls instead of 667 (24K: 511 instead of 904), 250 of 253 tries certified.
 
+  With ``escape`` (``solver.saddle_escape``, off by default) the projected step is
+  also scaled along the packing's unstable mode (``_Curvature.escape``). A packing
+  that leaves a saddle does so along a mode where ``vᵀ K v = μ vᵀ Kp v`` with ``μ``
+  a few hundredths below zero; the projected step grows only by ``1 + |μ|`` an
+  iteration there, so each escape took tens of iterations (measured on a
+  1,000-filament cell: in 438 of its 1,273 iterations the energy released grew from
+  one iteration to the next, by 5–20 %, until the packing fell into the next
+  minimum). One power iteration from the kept direction finds the mode; dividing the
+  step's component along it by ``|μ|`` (at most 100×) is the step of ``Kp`` with its
+  curvature there replaced by ``|vᵀ K v|``, still a descent. Measured: a third fewer
+  iterations on cells of 1,000 and 4,000 filaments, a tenth on the default design's
+  die tows, other minima at 30 % strain (a path change, like any other).
+
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
 mechanism) neither converges reliably: Newton stalls at the bifurcations of the
@@ -128,6 +141,7 @@ class NewtonOptions:
     projected: bool = False        # minimise: step with the projected tangent where indefinite
     keep_projection: bool = False  # projected: keep it within an increment (REPROJECT_RESIDUAL)
     release_residual: float = 0.0  # below this residual the active set also releases (0: at convergence only)
+    escape: bool = False           # projected: scale the step along the unstable mode (saddle escape)
 
 
 @dataclass
@@ -211,6 +225,7 @@ class _Iteration:
             curvature = getattr(problem, "curvature", None)
             if curvature is None:
                 curvature = problem.curvature = _Curvature(problem.stiffness_scale)
+            curvature.escape_on = opts.escape
             self.curvature = curvature
         self.res = np.inf
         self.history = []      # merits of the last iterations (non-monotone line search)
@@ -288,6 +303,7 @@ class _Iteration:
                 -self.gf[problem.ordering], problem.ordering)
         if step is not None:
             return step
+        exact = self.K
         for _ in range(30):
             lu, nneg = self.factor(self.K, self.shift * self.k, self.symmetric)
             if lu is not None and (nneg == 0 or (opts.method == "newton" and nneg >= 0)):
@@ -306,7 +322,13 @@ class _Iteration:
             return None
         if self.curvature is not None and not projected:
             self.curvature.v = None
-        return lu.solve(-self.gf[problem.ordering])
+        rhs = -self.gf[problem.ordering]
+        step = lu.solve(rhs)
+        if projected and self.curvature is not None and self.curvature.v is not None:
+            step = self.curvature._counted(self.curvature.escape(
+                lu, exact, self.K, self.shift * self.k, rhs, step,
+                self.curvature.v[problem.ordering]), step)
+        return step
 
     def scaled_step(self, step):
         """``(du, shrink)``: the step in dof order, zero on the prescribed dofs, capped

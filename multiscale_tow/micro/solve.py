@@ -83,6 +83,10 @@ def solve_parts(scene: Scene, *, progress: bool | None = None,
         ds.attrs["method_switch_increment"] = ",".join(map(str, steps.switched))
     ds.attrs["method_switches"] = ",".join(steps.methods)   # e.g. "1:minimise,24:newton"
     ds.attrs["method_used"] = steps.opts.method
+    if scene.solver.saddle_escape:
+        # the projected steps scaled along a saddle's unstable mode
+        ds.attrs["saddle_escapes"] = getattr(getattr(steps.prob, "curvature", None),
+                                             "escaped", 0)
     return ds
 
 
@@ -99,7 +103,8 @@ def _options(scene):
                          linear_solver=s.linear_solver,
                          projected=s.descent.startswith("projected"),
                          keep_projection=s.descent == "projected_kept",
-                         release_residual=s.release_residual)
+                         release_residual=s.release_residual,
+                         escape=s.saddle_escape)
 
 
 class _PlateSteps:

@@ -434,3 +434,96 @@ def test_a_tangent_is_freed_when_dropped():
         assert ref() is None
     finally:
         gc.enable()
+
+
+def _generalised_modes(K, Kp, shift):
+    """The pencil ``K v = μ (Kp + shift I) v`` densely (scipy.linalg.eigh): μ ascending,
+    the modes as columns."""
+    import scipy.linalg
+    A = K.full().toarray()
+    B = Kp.full().toarray() + shift * np.eye(K.shape[0])
+    return scipy.linalg.eigh(A, B)
+
+
+def _softening(Kp, shift, rhs, v, mu):
+    """What replacing the curvature of ``Kp + shift I`` along ``v`` by
+    ``|μ| vᵀ (Kp + shift I) v`` adds to its step, from two dense solves: an independent
+    statement of the saddle escape's rank-one change. (The difference of the steps, as
+    the tiny shift leaves the loose filaments' modes to round-off in either solve.)"""
+    B = Kp.full().toarray() + shift * np.eye(Kp.shape[0])
+    Bv = B @ v
+    M = B + (abs(mu) - 1.0) * np.outer(Bv, Bv) / (v @ Bv)
+    return np.linalg.solve(M, rhs) - np.linalg.solve(B, rhs)
+
+
+def test_saddle_escape_softens_the_projected_tangent_along_the_unstable_mode():
+    """``_Curvature.escape`` on an indefinite tangent of a compressed random tow, from
+    the pencil's most unstable mode (μ < 0, dense): the step of the projected tangent
+    with its curvature along that mode replaced by |μ| times it (the dense solve of
+    that matrix), a steeper descent than the projected step's."""
+    from multiscale_tow.micro.linalg import ESCAPE_FLOOR, _Curvature
+    prob, K, Kp, g = _indefinite_state()
+    k = prob.stiffness_scale
+    shift = 1e-10 * k
+    rhs = -g[prob.ordering]
+    mu, modes = _generalised_modes(K, Kp, shift)
+    assert mu[0] < -ESCAPE_FLOOR                 # a saddle whose mode is not floored
+    v = modes[:, 0] / np.linalg.norm(modes[:, 0])
+    lu = Factoriser("qdldl")(Kp, shift)[0]
+    step = lu.solve(rhs)
+    curv = _Curvature(k, escape=True)
+    got = curv.escape(lu, K, Kp, shift, rhs, step, v, power=0)
+    want = _softening(Kp, shift, rhs, v, mu[0])
+    np.testing.assert_allclose(got - step, want, rtol=0, atol=1e-5 * np.abs(want).max())
+    assert np.abs(want).max() > 0.1 * np.abs(step).max()   # not a round-off change
+    assert got @ rhs > step @ rhs > 0             # −gᵀ step: more descent
+    # the mode is a fixed point of the power iteration: one more changes nothing
+    again = curv.escape(lu, K, Kp, shift, rhs, step, v, power=1)
+    np.testing.assert_allclose(np.abs(again @ v), np.abs(got @ v), rtol=1e-6)
+    # off, or along a direction of positive curvature: the step itself
+    stable = modes[:, -1] / np.linalg.norm(modes[:, -1])
+    assert curv.escape(lu, K, Kp, shift, rhs, step, stable, power=0) is step
+    assert _Curvature(k).escape(lu, K, Kp, shift, rhs, step, v) is step
+
+
+def test_saddle_escape_s_power_iteration_from_a_kept_direction():
+    """One power iteration ``v ← v − Kp⁻¹ K v`` from the direction of the exact
+    tangent's factor, then the softened step along the result (both dense), and the
+    quotient |μ| floored at ``ESCAPE_FLOOR``."""
+    from multiscale_tow.micro import linalg
+    prob, K, Kp, g = _indefinite_state()
+    k = prob.stiffness_scale
+    shift = 1e-10 * k
+    perm = prob.ordering
+    rhs = -g[perm]
+    curv = linalg._Curvature(k, escape=True)
+    curv.start(Factoriser("qdldl")(K, shift)[0], perm)
+    v0 = curv.v[perm]
+    lu = Factoriser("qdldl")(Kp, shift)[0]
+    step = lu.solve(rhs)
+    A = K.full().toarray()
+    B = Kp.full().toarray() + shift * np.eye(len(rhs))
+    w = v0 - np.linalg.solve(B, A @ v0)
+    w /= np.linalg.norm(w)
+    mu = (w @ A @ w) / (w @ B @ w)
+    assert mu < 0
+    got = curv.escape(lu, K, Kp, shift, rhs, step, v0, power=1)
+    want = _softening(Kp, shift, rhs, w, max(-mu, linalg.ESCAPE_FLOOR))
+    np.testing.assert_allclose(got - step, want, rtol=0, atol=1e-5 * np.abs(want).max())
+
+
+def test_saddle_escape_shortens_a_compacting_cell_s_descent():
+    """``solver.saddle_escape`` on a periodic cell of about 250 filaments compressed
+    by 30 % (the study's physics): every increment converges, steps were scaled, and
+    the descent takes fewer Newton iterations than without it (measured: 1,372
+    against 1,625 on seeds 0–2, 492 against 595 on seed 0). Off is the default and
+    adds nothing to the result."""
+    from tests.conftest import load_study
+    cell = load_study("cell_size").cell(250, 0)
+    assert cell.solver.saddle_escape is False
+    plain = solve(cell, progress=False)
+    escaping = solve(cell.replace({"solver.saddle_escape": True}), progress=False)
+    assert escaping.attrs["status"] == "completed" and bool(escaping.converged.all())
+    assert escaping.attrs["saddle_escapes"] > 0
+    assert "saddle_escapes" not in plain.attrs
+    assert int(escaping.newton_iterations.sum()) < 0.9 * int(plain.newton_iterations.sum())

@@ -361,6 +361,9 @@ def test_a_key_added_later_keeps_the_fingerprint_at_its_old_value(monkeypatch):
     assert before.fingerprint == "bc477eba57000186"
     assert wavy.fingerprint != before.fingerprint
     wavy = before
+    # solver.saddle_escape came later: off (the default) is the solver before it
+    escaping = dataclasses.replace(wavy, base=wavy.base.replace({"solver.saddle_escape": True}))
+    assert escaping.fingerprint != wavy.fingerprint
     wider = dataclasses.replace(wavy, base=wavy.base.replace(
         {"contact.waviness_envelope": 1.03}))
     assert wider.fingerprint != wavy.fingerprint
