@@ -17,10 +17,12 @@ the cell case its ``cell(n, seed)`` (a square periodic cell in uniaxial strain, 
 
 ``--linear-solvers auto pardiso`` runs this checkout's cases once with each
 ``solver.linear_solver`` (PARDISO: the ``pardiso`` extra) and gives their ratios; with
-``--before`` the other checkout runs with each of them too.
+``--before`` the other checkout runs with each of them too. ``--saddle-escape off on``
+runs them with ``solver.saddle_escape`` off and on (the other checkout: off).
 
 Run: ``python studies/bench_speed.py [--sizes 250 1000] [--kinds die cell]
-[--before DIR] [--linear-solvers auto ...] [--repeat 3] [--seed 0] [--json F.json]``.
+[--before DIR] [--linear-solvers auto ...] [--saddle-escape off on] [--repeat 3]
+[--seed 0] [--json F.json]``.
 Prints a Markdown table.
 """
 from __future__ import annotations
@@ -46,7 +48,10 @@ import cell_size
 import multiscale_tow
 from multiscale_tow.micro.solve import solve
 kind, n, seed = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-scene = getattr(cell_size, kind)(n, seed).replace({"solver.linear_solver": sys.argv[5]})
+keys = {"solver.linear_solver": sys.argv[5]}
+if sys.argv[6] == "on":
+    keys["solver.saddle_escape"] = True
+scene = getattr(cell_size, kind)(n, seed).replace(keys)
 t1 = time.perf_counter()
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -64,9 +69,10 @@ print(json.dumps({"package": multiscale_tow.__file__, "solve_s": t2 - t1, "befor
 """
 
 
-def run_case(kind, n, code, seed, linear_solver="auto", label=None):
+def run_case(kind, n, code, seed, linear_solver="auto", label=None, escape="off"):
     """One solve in a fresh process, of this checkout's code (``code`` None) or of the
-    checkout at ``code``, with ``solver.linear_solver`` set to ``linear_solver``."""
+    checkout at ``code``, with ``solver.linear_solver`` set to ``linear_solver`` (and
+    ``solver.saddle_escape`` on where ``escape`` is ``"on"``)."""
     here = os.path.dirname(os.path.abspath(__file__))
     # the checkout's package first on the path, and the child started outside any
     # checkout (``python -c`` puts its working directory ahead of PYTHONPATH)
@@ -74,7 +80,7 @@ def run_case(kind, n, code, seed, linear_solver="auto", label=None):
     t0, b0 = time.perf_counter(), busy_s()
     with tempfile.TemporaryDirectory() as cwd:
         out = subprocess.run([sys.executable, "-c", CHILD, here, kind, str(n), str(seed),
-                              linear_solver],
+                              linear_solver, escape],
                              env=env, capture_output=True, text=True, cwd=cwd)
     wall = time.perf_counter() - t0
     if out.returncode != 0:
@@ -82,6 +88,7 @@ def run_case(kind, n, code, seed, linear_solver="auto", label=None):
                          f"{out.stderr[-2000:]}")
     row = json.loads(out.stdout.strip().splitlines()[-1])
     row.update(kind=kind, target=n, code=label or ("before" if code else "this"),
+               saddle_escape=escape,
                process_s=wall,
                load=(busy_s() - b0) / wall)
     return row
@@ -109,21 +116,31 @@ def main(argv=None):
                     choices=["auto", "qdldl", "superlu", "pardiso"],
                     help="run this checkout's cases with each of these "
                          "solver.linear_solver values (the rows say which)")
+    ap.add_argument("--saddle-escape", nargs="+", default=["off"], choices=["off", "on"],
+                    help="run this checkout's cases with solver.saddle_escape off, on "
+                         "or both (the before checkout: off)")
     args = ap.parse_args(argv)
     rows, summary = [], []
-    solvers = args.linear_solvers
-    codes = {("this" if len(solvers) == 1 else f"this, {ls}"): (None, ls) for ls in solvers}
+    solvers, escapes = args.linear_solvers, args.saddle_escape
+    codes = {}
+    for ls in solvers:
+        for esc in escapes:
+            label = ", ".join(["this"] + ([ls] if len(solvers) > 1 else [])
+                              + ([f"escape {esc}"] if esc == "on" or len(escapes) > 1
+                                 else []))
+            codes[label] = (None, ls, esc)
     if args.before:
         for ls in solvers:
-            codes["before" if len(solvers) == 1 else f"before, {ls}"] = (args.before, ls)
+            codes["before" if len(solvers) == 1 else f"before, {ls}"] = (args.before, ls,
+                                                                          "off")
     for kind in args.kinds:
         for n in args.sizes:
             # the checkouts alternate run by run: a change of the machine's speed during
             # the benchmark falls on both
             runs = {k: [] for k in codes}
             for _ in range(args.repeat):
-                for k, (code, ls) in codes.items():
-                    runs[k].append(run_case(kind, n, code, args.seed, ls, k))
+                for k, (code, ls, esc) in codes.items():
+                    runs[k].append(run_case(kind, n, code, args.seed, ls, k, esc))
             for k in codes:
                 rows += runs[k]
                 med = {f: statistics.median(r[f] for r in runs[k])
@@ -152,7 +169,9 @@ def main(argv=None):
     first = next(iter(codes))
     pairs = [(k, first) for k in codes if k != first and not k.startswith("before")]
     if args.before:
-        pairs += [(k, "before" + k[4:]) for k in codes if k.startswith("this")]
+        # each of this checkout's variants against the before of its linear solver
+        pairs += [(k, "before" if len(solvers) == 1 else f"before, {codes[k][1]}")
+                  for k in codes if k.startswith("this")]
     for kind in args.kinds:
         for n in args.sizes:
             for one, other in pairs:

@@ -27,3 +27,24 @@ def test_the_checkouts_are_run_side_by_side_and_compared(tmp_path, capsys):
         assert f"die {n}: this / before solve time" in text
     assert "scaling (die, this): solve time ∝ N^" in text
     assert text.count("| die |") == 4
+
+
+def test_the_saddle_escape_runs_beside_the_plain_descent(tmp_path, capsys):
+    """``--saddle-escape off on``: each case with the option off and on, labelled, and
+    their ratio; off is the default path (the same as a run without the option)."""
+    mod = load_study("bench_speed")
+    out = tmp_path / "rows.json"
+    mod.main(["--sizes", "40", "--kinds", "cell", "--repeat", "1",
+              "--saddle-escape", "off", "on", "--json", str(out)])
+    text = capsys.readouterr().out
+    rows = {r["code"]: r for r in json.loads(out.read_text())}
+    assert sorted(rows) == ["this, escape off", "this, escape on"]
+    assert rows["this, escape on"]["saddle_escape"] == "on"
+    for r in rows.values():
+        assert r["converged"] == r["increments"] + 1
+    assert "cell 40: this, escape on / this, escape off solve time" in text
+    mod.main(["--sizes", "40", "--kinds", "cell", "--repeat", "1", "--json", str(out)])
+    plain = json.loads(out.read_text())[0]
+    assert plain["code"] == "this"
+    assert plain["iterations"] == rows["this, escape off"]["iterations"]
+    assert plain["stress_yy_end"] == rows["this, escape off"]["stress_yy_end"]
