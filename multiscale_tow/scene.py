@@ -355,6 +355,14 @@ class Scene:
         """What ties the sections together (each section checks its own keys)."""
         self._validate_waviness()
         self._validate_cell()
+        sv = self.solver
+        if sv.saddle_escape and (sv.descent != "projected" or sv.linear_solver == "superlu"):
+            raise SceneError("solver.saddle_escape = true scales the steps of the projected "
+                             "descent along the kept direction of negative curvature: it "
+                             "needs solver.descent = 'projected' and an LDLᵀ factoriser "
+                             "(solver.linear_solver 'auto', 'qdldl' or 'pardiso'); got "
+                             f"descent = {sv.descent!r}, linear_solver = "
+                             f"{sv.linear_solver!r}")
         if self.tow.packing == "random" and not self.tow.filaments:
             limit = _RANDOM_VF_LIMIT
             # the packer places the sections' envelopes (contact.waviness_envelope)

@@ -113,3 +113,18 @@ def test_an_absent_key_is_hashed_as_the_value_it_replaced():
     assert "transverse_modulus = 0.0\ntransverse_poisson_ratio = -1.0\n" in text
     given = Scene.paper().replace({"fiber.transverse_modulus": 15e9})
     assert "transverse_modulus = 15000000000.0\n" in given.to_toml(identity=True)
+
+
+def test_the_saddle_escape_needs_the_projected_descent_and_an_ldlt():
+    """``solver.saddle_escape`` scales the projected descent's steps along the kept
+    direction of negative curvature, which only the LDLᵀ factorisers give: other
+    settings are refused with the keys to change, not run without it."""
+    scene = Scene.paper()
+    assert scene.solver.saddle_escape is False
+    assert scene.replace({"solver.saddle_escape": True}).solver.saddle_escape is True
+    for keys in ({"solver.descent": "shifted"}, {"solver.descent": "projected_kept"},
+                 {"solver.linear_solver": "superlu"}):
+        with pytest.raises(SceneError, match="saddle_escape.*descent = .*linear_solver"):
+            scene.replace(dict(keys, **{"solver.saddle_escape": True}))
+    with pytest.raises(SceneError, match="saddle_escape"):
+        scene.replace({"solver.saddle_escape": 1})

@@ -71,8 +71,8 @@ on a merit function. Two methods:
   minimum). One power iteration from the kept direction finds the mode; dividing the
   step's component along it by ``|μ|`` (at most 100×) is the step of ``Kp`` with its
   curvature there replaced by ``|vᵀ K v|``, still a descent. Measured: a third fewer
-  iterations on cells of 1,000 and 4,000 filaments, a tenth on the default design's
-  die tows, other minima at 30 % strain (a path change, like any other).
+  iterations on cells of 1,000 and 4,000 filaments, a twelfth on the default
+  design's die tows, other minima at 30 % strain (a path change, like any other).
 
 On the paper scene with the default stick stiffness both give the same force at
 4.3 % strain to 5 digits. On the literal paper model (no stick stiffness, a
