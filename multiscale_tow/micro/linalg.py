@@ -292,11 +292,11 @@ class _Curvature:
         U.data = T.data
         return matvec(U, v)
 
-    def _times(self, T, v, Uv=None):
-        """``K v`` of an upper tangent (``Uv``: ``U v`` if known)."""
+    def _times(self, T, v, Uv=None, shift=0.0):
+        """``(K + shift I) v`` of an upper tangent (``Uv``: ``U v`` if known)."""
         if Uv is None:
             Uv = self._upper_times(T, v)
-        return Uv + rmatvec(self._upper[1], v) - T.data[T.pattern.diag_slot] * v
+        return Uv + rmatvec(self._upper[1], v) - (T.data[T.pattern.diag_slot] - shift) * v
 
     def escape(self, lu, K, Kp, shift, rhs, step, v, power=ESCAPE_POWER):
         """The projected step ``step`` (``lu`` the factor of ``Kp + shift I``, ``rhs``
@@ -379,11 +379,8 @@ class _Curvature:
         step = lu.solve(rhs)
         if not found:
             # power iterations v ← Kp⁻¹ N v = v − Kp⁻¹ K v (N = Kp − K)
-            U = self._upper[1]
-            d = K.data[K.pattern.diag_slot]
             for _ in range(CURVATURE_TRIES - 1):
-                Kv = Uv + rmatvec(U, v) - (d - shift) * v
-                w = v - lu.solve(Kv)
+                w = v - lu.solve(self._times(K, v, Uv, shift))
                 norm = np.sqrt(_dot(w, w))
                 if not np.isfinite(norm) or norm == 0:
                     break
