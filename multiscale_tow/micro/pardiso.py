@@ -32,7 +32,9 @@ trusts one). With it the 4,000-filament cell factorises 3,332 times instead of 5
 The library comes from the ``mkl`` wheel: at the path in ``PYPARDISO_MKL_RT``, else in
 the environment's library folder, else where ``pypardiso`` finds it. It runs on one
 thread unless ``MKL_NUM_THREADS`` says otherwise, so that a sweep's workers do not
-share their cores.
+share their cores, and so that a solve is reproducible: with two threads the
+4,000-filament cell's path changed from run to run (the factor's sums in another
+order), and it took 0.87–0.91 of the time of one thread (``docs/benchmarks.md``).
 
 >>> import scipy.sparse as sp
 >>> if available():
