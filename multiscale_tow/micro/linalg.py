@@ -11,7 +11,10 @@ factorisers (``solver.linear_solver``):
   structure it was made for (the problem's ``UpperTangent``: its upper triangle, with
   the slots of near-contact pairs kept as stored zeros, so that a closing contact
   needs no new analysis), so a new tangent costs only the numeric factorisation (3 ms
-  against SuperLU's 52 ms for the 24,000 dofs of a 12K random tow);
+  against SuperLU's 52 ms for the 24,000 dofs of a 12K random tow). With the
+  compiled kernels that numeric factorisation is qdldl's algorithm compiled here
+  (:mod:`.ldl`, ``KEPT_LDL``): the same factor to the bit, and the inertia without
+  ``qdldl.Solver.factors()`` building the whole ``L`` to give the pivots;
 * ``"superlu"`` (the pure-scipy fallback): SuperLU in the problem's ordering with
   diagonal pivoting (``U``'s diagonal is then ``D``);
 * ``"pardiso"`` (opt-in, the ``pardiso`` extra): Intel MKL's supernodal LDLᵀ with a
@@ -39,6 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from . import kernels, ldl
 from .kernels import matvec, rmatvec
 
 __all__ = ["Factoriser", "inertia"]
@@ -71,6 +75,11 @@ def inertia(mat):
     return lu, int(np.count_nonzero(diag < 0))
 
 
+#: qdldl's kept analysis with its numeric factorisation compiled (:mod:`.ldl`), where
+#: the kernels are; the same factors to the bit
+KEPT_LDL = True
+
+
 def _qdldl_inertia(solver):
     """``(solver, negative pivots)`` of a qdldl factor, or None where a pivot is zero or
     not finite (no inertia)."""
@@ -90,6 +99,7 @@ class Factoriser:
             raise ValueError(f"linear solver {kind!r}: choose auto, qdldl, superlu or "
                              "pardiso")
         self.kind = self.requested = kind
+        self.kept_ldl = KEPT_LDL
         self._solver = None
         self._key = None
         if kind == "pardiso":
@@ -150,11 +160,21 @@ class Factoriser:
         if self.kind == "pardiso":
             return self._pardiso_numeric(upper)
         try:
-            if self._solver is None:
-                self._solver = self._qdldl.Solver(upper, upper=True)
+            if self.kept_ldl and kernels.compiled() and ldl.compiled():
+                # qdldl's analysis, then its numeric LDLᵀ compiled (the same factor,
+                # and the pivots' count without building L: :mod:`.ldl`)
+                if not isinstance(self._solver, ldl.KeptLDL):
+                    self._solver = ldl.KeptLDL(upper, self._qdldl)
+                    nneg = self._solver.first
+                else:
+                    nneg = self._solver.factorise(upper.data)
+                done = None if nneg is None else (self._solver, nneg)
             else:
-                self._solver.update(upper, upper=True)
-            done = _qdldl_inertia(self._solver)
+                if self._solver is None or isinstance(self._solver, ldl.KeptLDL):
+                    self._solver = self._qdldl.Solver(upper, upper=True)
+                else:
+                    self._solver.update(upper, upper=True)
+                done = _qdldl_inertia(self._solver)
         except Exception:              # zero pivot or a failed factorisation
             done = None
         if done is None:
