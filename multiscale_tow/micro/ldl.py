@@ -5,8 +5,8 @@ The descent factorises hundreds of tangents of one sparsity structure
 within it). Through qdldl's Python interface each factorisation costs more around
 the arithmetic than in it on a tow of a few hundred filaments: the inertia needs the
 pivots ``D``, and ``qdldl.Solver.factors()`` builds the whole factor ``L`` as a new
-scipy matrix to give them (measured on the default design's die tows: 0.15 ms of
-the 0.27 ms a factorisation took in qdldl's calls).
+scipy matrix to give them (measured under line_profiler on the default design's die
+tows: 0.15 ms of the 0.27 ms a factorisation took in qdldl's calls).
 
 :class:`KeptLDL` takes qdldl's analysis (its AMD order and its first factor) and
 then runs the same algorithm itself, compiled by numba: the upper triangle of
