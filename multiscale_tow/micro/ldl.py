@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["KeptLDL", "compiled"]
+__all__ = ["KeptLDL", "ensure_compiled"]
 
 
 def _symperm(n, Ap, Ai, pinv, Cp, Ci, amap):
@@ -166,8 +166,9 @@ def _solve(n, Lp, Li, Lx, Dinv, P, b, x):
 _COMPILED = False
 
 
-def compiled():
-    """Compile the loops (numba, once; the caller checks that the kernels are in use)."""
+def ensure_compiled():
+    """Compile the loops (numba, once) and return True; the caller checks that the
+    kernels are in use."""
     global _COMPILED, _symperm, _etree, _factor, _solve
     if not _COMPILED:
         import numba
@@ -190,7 +191,7 @@ class KeptLDL:
     >>> import scipy.sparse as sp
     >>> A = sp.triu(sp.csc_matrix([[4.0, 1.0, 0.0], [1.0, -3.0, 1.0], [0.0, 1.0, 2.0]]),
     ...             format="csc")
-    >>> if compiled():
+    >>> if ensure_compiled():
     ...     f = KeptLDL(A)
     ...     print(f.first, f.factorise(2 * A.data))
     ... else:
@@ -226,17 +227,16 @@ class KeptLDL:
         self.Li = np.asarray(L.indices, dtype=np.int64).copy()
         self.Lx = np.asarray(L.data, dtype=float).copy()
         self.D = np.asarray(d, dtype=float).copy()
+        self.Dinv = np.empty(n)
         self.first = None
         if np.all(np.isfinite(self.D)) and not np.any(self.D == 0):
-            self.Dinv = 1.0 / self.D
+            np.divide(1.0, self.D, out=self.Dinv)
             self.first = int(np.count_nonzero(self.D < 0))
 
     def factorise(self, data):
         """The number of negative pivots of the matrix with ``data`` (in ``upper``'s
         order), or None at a pivot that is zero or not finite."""
         self.Cx[self._to] = data[self._keep]
-        if not hasattr(self, "Dinv"):
-            self.Dinv = np.empty(self.n)
         neg = _factor(self.n, self.Cp, self.Ci, self.Cx, self.Lp, self.Li, self.Lx,
                       self.D, self.Dinv, self.Lnz, self.parent)
         return None if neg < 0 else int(neg)

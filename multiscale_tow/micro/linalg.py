@@ -160,7 +160,7 @@ class Factoriser:
         if self.kind == "pardiso":
             return self._pardiso_numeric(upper)
         try:
-            if self.kept_ldl and kernels.compiled() and ldl.compiled():
+            if self.kept_ldl and kernels.compiled() and ldl.ensure_compiled():
                 # qdldl's analysis, then its numeric LDLᵀ compiled (the same factor,
                 # and the pivots' count without building L: :mod:`.ldl`)
                 if not isinstance(self._solver, ldl.KeptLDL):

@@ -55,7 +55,7 @@ def test_the_compiled_factor_is_qdldl_s_to_the_bit():
     and one of the first values again: each the factor, pivots, order and solution
     of a fresh ``qdldl.Solver`` of that matrix, bit for bit; the negative pivots
     counted are the dense matrix's negative eigenvalues."""
-    assert ldl.compiled()
+    assert ldl.ensure_compiled()
     A, B = _tangents()
     assert np.array_equal(A.indices, B.indices) and not np.array_equal(A.data, B.data)
     b = np.random.default_rng(0).normal(size=A.shape[0])
@@ -74,7 +74,7 @@ def test_the_compiled_factor_is_qdldl_s_to_the_bit():
 
 @needs_numba
 def test_a_zero_or_non_finite_pivot_gives_no_inertia():
-    assert ldl.compiled()
+    assert ldl.ensure_compiled()
     A = sp.triu(sp.csc_matrix([[2.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 4.0]]),
                 format="csc")
     f = ldl.KeptLDL(A, qdldl)
