@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["KeptLDL", "ensure_compiled"]
+__all__ = ["KeptLDL", "analyse", "ensure_compiled", "MAX_WORK"]
 
 
 def _symperm(n, Ap, Ai, pinv, Cp, Ci, amap):
@@ -180,6 +180,35 @@ def ensure_compiled():
     return _COMPILED
 
 
+#: the compiled loop is a tenth slower than qdldl's C in the arithmetic, and saves the
+#: calls around it; above this many multiply-adds a factorisation (Σ of the squared
+#: column counts of L) qdldl's own calls are faster. Measured: die tows of 250–4,000
+#: filaments (at most 6e6) and a cell of 1,000 (median 5e6, at most 1e7) factorise
+#: faster compiled, a cell of 4,000 (1e7–3e7) 7 % slower
+MAX_WORK = 1e7
+
+
+def analyse(upper, qdldl):
+    """qdldl's analysis and first factor of ``upper``: ``(solver, negative pivots)``,
+    the solver a :class:`KeptLDL` where the factor is cheap enough (``MAX_WORK``) for
+    it to be faster than qdldl's own calls, else qdldl's ``Solver``; the count is None
+    at a pivot that is zero or not finite."""
+    solver = qdldl.Solver(upper, upper=True)
+    factors = solver.factors()
+    counts = np.diff(factors[0].indptr).astype(float)
+    if float(counts @ counts) > MAX_WORK:
+        return solver, _count(factors[1])
+    kept = KeptLDL(upper, factors=factors)
+    return kept, kept.first
+
+
+def _count(d):
+    """The negative pivots ``d``, or None where one is zero or not finite."""
+    if not np.all(np.isfinite(d)) or np.any(d == 0):
+        return None
+    return int(np.count_nonzero(d < 0))
+
+
 class KeptLDL:
     """The LDLᵀ of symmetric matrices of one structure (``upper``: the upper triangle
     in CSC, every diagonal entry stored), qdldl's analysis and factors.
@@ -199,11 +228,12 @@ class KeptLDL:
     1 1
     """
 
-    def __init__(self, upper, qdldl=None):
-        if qdldl is None:
-            import qdldl
-        solver = qdldl.Solver(upper, upper=True)
-        L, d, p = solver.factors()
+    def __init__(self, upper, qdldl=None, factors=None):
+        if factors is None:
+            if qdldl is None:
+                import qdldl
+            factors = qdldl.Solver(upper, upper=True).factors()
+        L, d, p = factors
         n = self.n = upper.shape[0]
         self.P = np.asarray(p, dtype=np.int64)
         pinv = np.empty(n, np.int64)
@@ -228,10 +258,9 @@ class KeptLDL:
         self.Lx = np.asarray(L.data, dtype=float).copy()
         self.D = np.asarray(d, dtype=float).copy()
         self.Dinv = np.empty(n)
-        self.first = None
-        if np.all(np.isfinite(self.D)) and not np.any(self.D == 0):
+        self.first = _count(self.D)
+        if self.first is not None:
             np.divide(1.0, self.D, out=self.Dinv)
-            self.first = int(np.count_nonzero(self.D < 0))
 
     def factorise(self, data):
         """The number of negative pivots of the matrix with ``data`` (in ``upper``'s

@@ -12,9 +12,10 @@ factorisers (``solver.linear_solver``):
   the slots of near-contact pairs kept as stored zeros, so that a closing contact
   needs no new analysis), so a new tangent costs only the numeric factorisation (3 ms
   against SuperLU's 52 ms for the 24,000 dofs of a 12K random tow). With the
-  compiled kernels that numeric factorisation is qdldl's algorithm compiled here
-  (:mod:`.ldl`, ``KEPT_LDL``): the same factor to the bit, and the inertia without
-  ``qdldl.Solver.factors()`` building the whole ``L`` to give the pivots;
+  compiled kernels, and where the factor is cheap (``ldl.MAX_WORK``), that numeric
+  factorisation is qdldl's algorithm compiled here (:mod:`.ldl`, ``KEPT_LDL``): the
+  same factor to the bit, and the inertia without ``qdldl.Solver.factors()``
+  building the whole ``L`` to give the pivots;
 * ``"superlu"`` (the pure-scipy fallback): SuperLU in the problem's ordering with
   diagonal pivoting (``U``'s diagonal is then ``D``);
 * ``"pardiso"`` (opt-in, the ``pardiso`` extra): Intel MKL's supernodal LDLᵀ with a
@@ -160,17 +161,19 @@ class Factoriser:
         if self.kind == "pardiso":
             return self._pardiso_numeric(upper)
         try:
-            if self.kept_ldl and kernels.compiled() and ldl.ensure_compiled():
-                # qdldl's analysis, then its numeric LDLᵀ compiled (the same factor,
-                # and the pivots' count without building L: :mod:`.ldl`)
-                if not isinstance(self._solver, ldl.KeptLDL):
-                    self._solver = ldl.KeptLDL(upper, self._qdldl)
-                    nneg = self._solver.first
-                else:
-                    nneg = self._solver.factorise(upper.data)
+            kept = isinstance(self._solver, ldl.KeptLDL)
+            if (self._solver is None and self.kept_ldl and kernels.compiled()
+                    and ldl.ensure_compiled()):
+                # qdldl's analysis; where its factor is cheap enough, its numeric
+                # LDLᵀ compiled for the later tangents (the same factor, and the
+                # pivots' count without building L: :mod:`.ldl`)
+                self._solver, nneg = ldl.analyse(upper, self._qdldl)
+                done = None if nneg is None else (self._solver, nneg)
+            elif kept and self.kept_ldl:
+                nneg = self._solver.factorise(upper.data)
                 done = None if nneg is None else (self._solver, nneg)
             else:
-                if self._solver is None or isinstance(self._solver, ldl.KeptLDL):
+                if self._solver is None or kept:
                     self._solver = self._qdldl.Solver(upper, upper=True)
                 else:
                     self._solver.update(upper, upper=True)

@@ -106,3 +106,22 @@ def test_a_whole_solve_is_the_same_with_qdldl_s_own_calls(monkeypatch):
     assert bool(on.converged.all())
     for name in ("force", "width", "newton_iterations", "energy"):
         assert np.array_equal(on[name].values, off[name].values), name
+
+
+@needs_numba
+def test_a_costly_factor_stays_with_qdldl_s_calls(monkeypatch):
+    """``analyse`` keeps qdldl's own solver where the factor's work (Σ of L's squared
+    column counts, from qdldl's factor) exceeds ``MAX_WORK``, and compiles at or
+    below it; either way it gives the inertia of the dense matrix."""
+    assert ldl.ensure_compiled()
+    A, _ = _tangents()
+    counts = np.diff(qdldl.Solver(A, upper=True).factors()[0].indptr).astype(float)
+    work = float(counts @ counts)
+    dense = (A + A.T - sp.diags(A.diagonal())).toarray()
+    negative = int(np.sum(np.linalg.eigvalsh(dense) < 0))
+    monkeypatch.setattr(ldl, "MAX_WORK", work)
+    solver, nneg = ldl.analyse(A, qdldl)
+    assert isinstance(solver, ldl.KeptLDL) and nneg == negative
+    monkeypatch.setattr(ldl, "MAX_WORK", work - 1)
+    solver, nneg = ldl.analyse(A, qdldl)
+    assert isinstance(solver, qdldl.Solver) and nneg == negative
