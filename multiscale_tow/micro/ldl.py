@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["KeptLDL", "analyse", "ensure_compiled", "MAX_WORK"]
+__all__ = ["KeptLDL", "analyse", "ensure_compiled", "negative_pivots", "MAX_WORK"]
 
 
 def _symperm(n, Ap, Ai, pinv, Cp, Ci, amap):
@@ -197,13 +197,14 @@ def analyse(upper, qdldl):
     factors = solver.factors()
     counts = np.diff(factors[0].indptr).astype(float)
     if float(counts @ counts) > MAX_WORK:
-        return solver, _count(factors[1])
+        return solver, negative_pivots(factors[1])
     kept = KeptLDL(upper, factors=factors)
     return kept, kept.first
 
 
-def _count(d):
-    """The negative pivots ``d``, or None where one is zero or not finite."""
+def negative_pivots(d):
+    """The number of negative pivots in ``d``, or None where one is zero or not finite
+    (then the factor gives no inertia)."""
     if not np.all(np.isfinite(d)) or np.any(d == 0):
         return None
     return int(np.count_nonzero(d < 0))
@@ -213,8 +214,9 @@ class KeptLDL:
     """The LDLᵀ of symmetric matrices of one structure (``upper``: the upper triangle
     in CSC, every diagonal entry stored), qdldl's analysis and factors.
 
-    Construction factorises ``upper`` with qdldl (its AMD order and first factor,
-    ``first``: the negative pivots, or None where a pivot is zero or not finite);
+    Construction takes qdldl's factorisation of ``upper`` (``factors``, as
+    ``qdldl.Solver.factors`` gives them, or made here): its AMD order and first factor,
+    ``first`` the negative pivots, or None where a pivot is zero or not finite;
     :meth:`factorise` then factorises the matrix of that structure with new values.
 
     >>> import scipy.sparse as sp
@@ -258,7 +260,7 @@ class KeptLDL:
         self.Lx = np.asarray(L.data, dtype=float).copy()
         self.D = np.asarray(d, dtype=float).copy()
         self.Dinv = np.empty(n)
-        self.first = _count(self.D)
+        self.first = negative_pivots(self.D)
         if self.first is not None:
             np.divide(1.0, self.D, out=self.Dinv)
 

@@ -84,10 +84,8 @@ KEPT_LDL = True
 def _qdldl_inertia(solver):
     """``(solver, negative pivots)`` of a qdldl factor, or None where a pivot is zero or
     not finite (no inertia)."""
-    d = solver.factors()[1]
-    if not np.all(np.isfinite(d)) or np.any(d == 0):
-        return None
-    return solver, int(np.count_nonzero(d < 0))
+    nneg = ldl.negative_pivots(solver.factors()[1])
+    return None if nneg is None else (solver, nneg)
 
 
 class Factoriser:
