@@ -18,11 +18,9 @@ the other:
   the energy no further; the residual it reached is reported per increment.
 
 Random packings may settle in different minima, so the forces are compared per seed
-and over the seeds' mean. LAMMPS is not among the peers of this workload: its
-``pair_style table`` gives one law per pair of atom types, where a pair here has its
-own rest gap (the wavy law's g₀ is the pair's reference gap where that is below the
-waviness height) and the sizing bond's pairs carry a tangential stick spring, which no
-stock bond style has (docs/benchmarks.md).
+and over the seeds' mean. LAMMPS is the peer of ``bench_lammps.py``: the
+sizing bond's tangential stick spring is of no LAMMPS bond style, so it compares the
+two on this workload without it, each reference pair a bond of its own table.
 
 Run: ``python studies/bench_peers.py [--sizes 250 1000] [--seeds 3] [--first-seed 0]
 [--final-strain 0.3] [--time-limit S] [--json out.json]``. ``--time-limit`` stops the
@@ -160,23 +158,32 @@ def table(rows):
                      f"{a['iterations']} | {b['seconds']:.1f}{reached} | {b['iterations']} | "
                      f"{b['seconds'] / a['seconds']:.0f}× | {max(b['residual']):.1e} | "
                      f"{forces} |")
+    return "\n".join(lines + seed_means(rows, "scipy", 4, 1))
+
+
+def seed_means(rows, peer, before, after):
+    """The table's last rows, one a size: the seed means of this code's and the peer's
+    forces (``rows[k][peer]``) at each strain and the median time ratio, with
+    ``before`` empty columns between the seed and the ratio and ``after`` after it."""
+    lines = []
     for n in sorted({r["filaments"] for r in rows}):
         group = [r for r in rows if r["filaments"] == n]
         cells = []
         for e in STRAINS:
             fa = [_at(r["this"], e) for r in group]
-            fb = [_at(r["scipy"], e) for r in group]
+            fb = [_at(r[peer], e) for r in group]
             ma, mb = statistics.fmean(fa), statistics.fmean(fb)
             cells.append(f"{ma:.4g} / {mb:.4g} ({(mb - ma) / ma:+.1%})"
                          if np.isfinite(mb) and np.isfinite(ma) else f"{_num(ma)} / –")
-        ratio = statistics.median(r["scipy"]["seconds"] / r["this"]["seconds"] for r in group)
-        lines.append(f"| {n} | mean of {len(group)} | | | | | {ratio:.0f}× (median) | | "
+        ratio = statistics.median(r[peer]["seconds"] / r["this"]["seconds"] for r in group)
+        lines.append(f"| {n} | mean of {len(group)} |" + " |" * before
+                     + f" {ratio:.0f}× (median) |" + " |" * after + " "
                      + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return lines
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def case_arguments(ap, peer):
+    """The options both peer benchmarks take (sizes, seeds, strain, time limit, JSON)."""
     ap.add_argument("--sizes", type=int, nargs="+", default=[250, 1000])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0,
@@ -185,32 +192,49 @@ def main(argv=None):
                     help="compress to this strain (default: the scene's 0.3), in 1 %% "
                          "increments")
     ap.add_argument("--time-limit", type=float, default=np.inf,
-                    help="stop the scipy descent of a case after this many seconds")
+                    help=f"stop the {peer} of a case after this many seconds")
     ap.add_argument("--json", type=Path, default=None)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    case_arguments(ap, "scipy descent")
     args = ap.parse_args(argv)
     if any(n < 20 for n in args.sizes) or args.seeds < 1:
         ap.error("--sizes: at least 20 filaments; --seeds: at least 1")
+    run_cases(args, lambda n, seed: final_strain(cell_size.die(n, seed), args.final_strain),
+              "scipy", lambda scene, n, seed: scipy_descent(scene, args.time_limit), table)
+
+
+def final_strain(scene, strain):
+    """``scene`` compressed to ``strain`` in 1 % increments (None: as it is)."""
+    if strain is None:
+        return scene
+    return scene.replace({"loading.final_strain": strain,
+                          "loading.increments": max(1, round(100 * strain))})
+
+
+def run_cases(args, scene_of, peer, run_peer, table, note=lambda run: ""):
+    """Each case of ``args`` (sizes × seeds): ``scene_of(n, seed)`` solved by this code
+    and by ``run_peer(scene, n, seed)``, a line of progress each (``note(run)`` adds
+    to it), the rows written to ``args.json`` as they come, then ``table(rows)``."""
     from multiscale_tow.micro.solve import solve
-    solve(cell_size.die(40, 0).replace({"loading.increments": 2}), progress=False)  # imports
+    solve(scene_of(40, 0).replace({"loading.increments": 2}), progress=False)  # imports
     rows = []
     for n in args.sizes:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            scene = cell_size.die(n, seed)
-            if args.final_strain is not None:
-                scene = scene.replace({"loading.final_strain": args.final_strain,
-                                       "loading.increments": max(1, round(
-                                           100 * args.final_strain))})
+            scene = scene_of(n, seed)
             row = {"filaments": n, "seed": seed, "this": this_code(scene),
-                   "scipy": scipy_descent(scene, args.time_limit)}
+                   peer: run_peer(scene, n, seed)}
             rows.append(row)
-            a, b = row["this"], row["scipy"]
+            a, b = row["this"], row[peer]
             print(f"# {n} filaments, seed {seed}: this code {a['seconds']:.2f} s "
-                  f"({a['iterations']} iterations), scipy {b['seconds']:.1f} s "
-                  f"({b['iterations']} iterations, to {b['strain'][-1]:.0%})", flush=True)
+                  f"({a['iterations']} iterations), {peer} {b['seconds']:.1f} s "
+                  f"({b['iterations']} iterations, to {b['strain'][-1]:.0%}){note(b)}",
+                  flush=True)
             if args.json:
                 args.json.write_text(json.dumps(rows, indent=1))
     print(table(rows))
-
 
 if __name__ == "__main__":
     sys.exit(main())
