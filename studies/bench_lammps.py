@@ -261,15 +261,17 @@ def open_model(model, folder, log=None):
 
 
 def lammps_descent(scene, time_limit=np.inf, folder=None):
-    """The plate compression of ``scene`` (a full die tow without stick springs) by
-    LAMMPS's conjugate gradients, increment by increment.
+    """The plate compression of ``scene`` (a full die tow without belt or stick
+    springs) by LAMMPS's FIRE, increment by increment.
 
     Returns a dict: ``strain`` and ``force`` [N/m] per increment reached (strain 0
     first; LAMMPS's top face), ``force_project`` (the same from the project's gradient
-    at LAMMPS's positions), ``residual`` per increment (the project's measure),
-    ``iterations`` and ``evaluations`` (LAMMPS's, summed), ``seconds`` (the
-    minimisations), ``setup_seconds`` (tables, data and LAMMPS's first setup),
-    ``complete``.
+    at LAMMPS's positions), ``lammps_residual`` (LAMMPS's largest force over the force
+    scale) and ``residual`` (the project's measure at LAMMPS's positions) per
+    increment, ``unconverged`` (the increments whose ``lammps_residual`` stayed above
+    the tolerance after ``ROUNDS`` rounds), ``iterations`` (FIRE's steps, summed),
+    ``seconds`` (the minimisations), ``setup_seconds`` (tables, data and LAMMPS's
+    first setup), ``complete``, and ``message`` (why LAMMPS stopped, where it did).
     """
     from multiscale_tow.micro.model import build_model
     from multiscale_tow.micro.problem import PlateProblem
@@ -283,16 +285,17 @@ def lammps_descent(scene, time_limit=np.inf, folder=None):
     own = folder is None
     tmp = tempfile.TemporaryDirectory() if own else None
     folder = Path(tmp.name if own else folder)
+    lmp = None
     try:
         lmp = open_model(model, folder, None if own else folder / "log.lammps")
         eps = 0.5 * WALL_RATIO * model.k * LENGTH      # [N/m per µm]: K_w = 2 ε
-        kin = prob
         strains = np.linspace(0.0, scene.loading.final_strain,
                               scene.loading.increments + 1)
         out = {"strain": [0.0], "force": [0.0], "force_project": [0.0], "residual": [0.0],
-               "lammps_residual": [0.0], "iterations": 0, "complete": False, "message": "",
+               "lammps_residual": [0.0], "unconverged": 0, "iterations": 0, "complete": False,
+               "message": "",
                "setup_seconds": 0.0}
-        _walls(lmp, kin, d, eps)
+        _walls(lmp, prob, d, eps)
         lmp.command("run 0")
         out["setup_seconds"] = time.perf_counter() - t0
         start = time.perf_counter()
@@ -308,7 +311,7 @@ def lammps_descent(scene, time_limit=np.inf, folder=None):
                 top - bottom)
             u = np.clip(u, lo_b, hi_b)
             _put(lmp, u)
-            _walls(lmp, kin, d, eps)
+            _walls(lmp, prob, d, eps)
             scale = max(float(np.abs(prob.gradient(u)).max()), prob.force_floor)
             failed = None
             for _ in range(ROUNDS):
@@ -338,11 +341,13 @@ def lammps_descent(scene, time_limit=np.inf, folder=None):
             out["force_project"].append(-float(g[1::2][on_top].sum()))
             out["residual"].append(res)
             out["lammps_residual"].append(own_res)
+            out["unconverged"] += own_res > tol
         out["seconds"] = time.perf_counter() - start
         out["complete"] = len(out["strain"]) == len(strains)
-        lmp.close()
         return out
     finally:
+        if lmp is not None:
+            lmp.close()
         if tmp is not None:
             tmp.cleanup()
 
@@ -419,7 +424,8 @@ def main(argv=None):
 
     bench_peers.run_cases(
         args, lambda n, seed: scene_for(n, seed, args.final_strain), "lammps", peer, table,
-        note=lambda b: f"; setup {b['setup_seconds']:.1f} s {b['message']}".rstrip())
+        note=lambda b: (f"; setup {b['setup_seconds']:.1f} s; {b['unconverged']} increments "
+                        f"short of the tolerance {b['message']}").rstrip())
 
 if __name__ == "__main__":
     sys.exit(main())

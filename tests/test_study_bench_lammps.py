@@ -92,7 +92,7 @@ def test_lammps_finds_the_project_s_equilibrium(mod):
     this = bench_peers.this_code(scene)
     assert out["complete"] and not out["message"]
     assert out["strain"] == pytest.approx([0.0, 0.01, 0.02, 0.03])
-    assert max(out["lammps_residual"]) <= scene.solver.tolerance
+    assert max(out["lammps_residual"]) <= scene.solver.tolerance and out["unconverged"] == 0
     f, fp = np.array(out["force"][1:]), np.array(out["force_project"][1:])
     assert np.all(fp > 0.01)
     np.testing.assert_allclose(f, this["force"][1:], rtol=5e-4)
