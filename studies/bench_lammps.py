@@ -21,8 +21,8 @@ tabulated from its own functions:
   centre closer than ``d/2``, ``WALL_RATIO`` times the line-contact stiffness ``k``:
   where the project's contact is kinematic (a filament on a plate moves with
   it), LAMMPS's is a stiff penalty;
-* each increment moves the plates, clips the centres into the new walls (as the scipy
-  peer of ``bench_peers.py`` does) and minimises with FIRE (``min_style fire``, the
+* each increment moves the plates, spreads their motion over the thickness (an affine
+  start, clipped into the new walls) and minimises with FIRE (``min_style fire``, the
   force's max norm) to the project's tolerance on LAMMPS's own forces (their largest
   component over the project's force scale at LAMMPS's positions), in ``minimize``
   runs of ``STEPS`` steps, at most ``ROUNDS`` of them an increment. The project's
@@ -30,16 +30,16 @@ tabulated from its own functions:
   over the largest force, a filament at or past a wall counting as held there) is
   reported beside it.
 
-Why FIRE (measured on a 40-filament bed to 3 %, 2026-12-22): conjugate gradients
+Why FIRE (measured on a 40-filament bed to 3 %, its belt then tabulated too,
+2026-12-22): conjugate gradients
 (``min_style cg``, quadratic or backtracking line search) stopped after a few hundred
 iterations with "linesearch alpha is zero" at a largest force of 2–10 times the force
 scale (the spline tables' energy and force are not each other's integral to the
 precision the line search needs), or drove a pair past the table's inner end. FIRE
 uses the forces alone; with its time step held below the explicit limit of the line
-contact (``TMAX``) it reaches the project's tolerance, and on that bed (without its
-belt) the plate force at 1 / 2 / 3 % is the project's within 6e-6 (0.020009 / 0.11267
-/ 0.29579 N/m). The tables
-are the law to 1e-7 of its largest force (``tests/test_study_bench_lammps.py``); at
+contact (``TMAX``) it reaches the project's tolerance, and on that bed without its
+belt the plate force at 1 / 2 / 3 % is the project's within 2.2e-5 (0.020009 /
+0.11267 / 0.29579 N/m). The tables are the law to 1e-7 of its largest force (``tests/test_study_bench_lammps.py``); at
 rest, where the law's kink is rounded over 2 nm, they are off by up to 4e-2 N/m for
 the pairs that rest nearest contact (``bond_write`` against the law), so LAMMPS's
 reference state is not quite force-free.
@@ -92,8 +92,8 @@ WALL_RATIO = 1.0
 #: these units (the tow's mass 1 a filament), so the explicit step is stable below
 #: 2/√k = 6.4e-3. FIRE's default ``tmax`` of 10 lets it grow past that and it then
 #: stalled at 1e-2 to 8e-2 of the force scale; at 2 it converged (measured on the base
-#: scene at 250 filaments to 5 %: 7.4e5 steps, 58 s; at ``tmax`` 3 the first three
-#: increments stopped at 4e-2 to 8e-2 after their 4e5 steps)
+#: scene at 250 filaments to 5 %, its belt then tabulated: 7.4e5 steps, 58 s; at
+#: ``tmax`` 3 the first three increments stopped at 4e-2 to 8e-2 after 4e5 steps)
 MIN_STYLE, LINE, TIMESTEP, TMAX = "fire", "quadratic", 2e-3, 2.0
 #: LAMMPS's length unit [m] (µm) and force unit [N/m per m of tow]: energies in µJ/m
 LENGTH = 1e-6
