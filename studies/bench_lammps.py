@@ -39,8 +39,8 @@ precision the line search needs), or drove a pair past the table's inner end. FI
 uses the forces alone; with its time step held below the explicit limit of the line
 contact (``TMAX``) it reaches the project's tolerance, and on that bed without its
 belt the plate force at 1 / 2 / 3 % is the project's within 2.2e-5 (0.020009 /
-0.11267 / 0.29579 N/m). The tables are the law to 1e-7 of its largest force (``tests/test_study_bench_lammps.py``); at
-rest, where the law's kink is rounded over 2 nm, they are off by up to 4e-2 N/m for
+0.11267 / 0.29579 N/m). The tables are the law to 1e-7 of its largest force
+(``tests/test_study_bench_lammps.py``); at rest, where the law's kink is rounded over 2 nm, they are off by up to 4e-2 N/m for
 the pairs that rest nearest contact (``bond_write`` against the law), so LAMMPS's
 reference state is not quite force-free.
 Lepton (``bond_style lepton``, the law as an expression, exact to round-off) took
@@ -104,9 +104,10 @@ STEPS = 100_000
 ROUNDS = 4
 #: points of LAMMPS's internal tables (``bond_style table spline N``, the same for
 #: the pair table). Measured with ``bond_write`` against the law (tables from 0.8 d to
-#: 0.6 d beyond rest): at 20,000 points the force is within 4e-3 N/m of the law near contact for a pair
-#: resting far from it, within 4e-2 N/m for one resting within 0.005 d of contact
-#: (linear interpolation: 0.1–3 N/m), of forces up to 2e5 N/m in the table
+#: 0.6 d beyond rest): at 20,000 points the force is within 4e-3 N/m of the law near
+#: contact for a pair resting far from it, within 4e-2 N/m for one resting within
+#: 0.005 d of contact (linear interpolation: 0.1–3 N/m), of forces up to 2e5 N/m in
+#: the table; 40,000 points keep that spacing over the range to 3 d beyond rest
 TABLE_POINTS = 40000
 #: the tables' range: from CLOSEST d to TENSION d beyond a bond's rest distance (FIRE's
 #: dynamics pressed a pair of the base scene 3 % of d into contact on its way, at
