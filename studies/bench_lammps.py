@@ -40,10 +40,10 @@ uses the forces alone; with its time step held below the explicit limit of the l
 contact (``TMAX``) it reaches the project's tolerance, and on that bed without its
 belt the plate force at 1 / 2 / 3 % is the project's within 2.2e-5 (0.020009 /
 0.11267 / 0.29579 N/m). The tables are the law to 1e-7 of its largest force
-(``tests/test_study_bench_lammps.py``); at rest, where the law's kink is rounded over 2 nm, they are off by up to 4e-2 N/m for
-the pairs that rest nearest contact (``bond_write`` against the law), so LAMMPS's
-reference state is not quite force-free.
-Lepton (``bond_style lepton``, the law as an expression, exact to round-off) took
+(``tests/test_study_bench_lammps.py``); at rest, where the law's kink is rounded over
+2 nm, they are off by up to 4e-2 N/m for the pairs that rest nearest contact
+(``bond_write`` against the law), so LAMMPS's reference state is not quite
+force-free. Lepton (``bond_style lepton``, the law as an expression, exact to round-off) took
 0.52 ms a bond evaluation for the wavy law (1,000 bonds, 200 steps), and even the
 belt's small rod expressions did not finish a 40-filament bed to 2 % in 8 minutes:
 tables it is, and no belt.
