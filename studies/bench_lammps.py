@@ -156,8 +156,9 @@ def _section(f, key, r, e, force):
 
 def _points(d, lo, hi, rests):
     """Table points [m] from ``lo`` to ``hi``: 2,000 evenly spaced, 400 geometrically
-    closer to contact (s = d) from each side, where the bending stiffness climbs to
-    the line contact's, and 400 within 20 band half-widths of each rest distance."""
+    closer to contact (s = d) from above, where the bending stiffness climbs to the
+    line contact's, 100 from below, and 400 within 20 band half-widths of each rest
+    distance."""
     pts = [np.linspace(lo, hi, 2000), d + np.geomspace(1e-10, 0.03 * d, 400),
            d - np.geomspace(1e-10, 0.03 * d, 100)]
     pts += [np.linspace(s0 - 20 * w, s0 + 20 * w, 400) for s0, w in rests]
@@ -304,7 +305,7 @@ def lammps_descent(scene, time_limit=np.inf, folder=None):
         for e in strains[1:]:
             bottom, top = prob.bottom, prob.top
             prob.set_strain(e)
-            lo_b, hi_b = _bounds(prob, d, u.size)
+            lo_b, hi_b = bench_peers.bounds(prob, d, u.size)
             # the plates' motion spread over the thickness (clipping the centres into
             # the walls, as the scipy peer does, pressed the filaments along a plate
             # 4 % of d into their neighbours, past the tables' inner end)
@@ -332,7 +333,7 @@ def lammps_descent(scene, time_limit=np.inf, folder=None):
             if failed is not None:
                 out["message"] = f"LAMMPS stopped at {e:.0%} strain: {failed}"
                 break
-            res = _residual(prob, u, g, lo_b, hi_b)
+            res = bench_peers.residual(prob, u, g, lo_b, hi_b)
             if time.perf_counter() - start > time_limit:
                 break
             out["strain"].append(float(e))
@@ -351,20 +352,6 @@ def lammps_descent(scene, time_limit=np.inf, folder=None):
             lmp.close()
         if tmp is not None:
             tmp.cleanup()
-
-
-def _bounds(prob, d, size):
-    lo, hi = np.empty(size), np.empty(size)
-    lo[0::2], hi[0::2] = prob.left + d / 2, prob.right - d / 2
-    lo[1::2], hi[1::2] = prob.bottom + d / 2, prob.top - d / 2
-    return lo, hi
-
-
-def _residual(prob, u, g, lo, hi):
-    """The project's convergence measure at ``u``: the largest free projected gradient
-    over the largest force, a filament at or past a face held there."""
-    pg = np.where(((u <= lo) & (g > 0)) | ((u >= hi) & (g < 0)), 0.0, g)
-    return float(np.abs(pg).max()) / max(float(np.abs(g).max()), prob.force_floor)
 
 
 def _put(lmp, u):

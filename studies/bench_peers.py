@@ -85,23 +85,15 @@ def scipy_descent(scene, time_limit=np.inf):
         last["x"], last["g"] = v.copy(), g
         return e, g
 
-    def residual(v, g, lo, hi):
-        """The project's convergence measure at ``v``: the largest free projected
-        gradient over the largest force."""
-        pg = np.where(((v <= lo) & (g > 0)) | ((v >= hi) & (g < 0)), 0.0, g)
-        return float(np.abs(pg).max()) / max(float(np.abs(g).max()), prob.force_floor)
-
     for e in strains[1:]:
         prob.set_strain(e)
-        lo, hi = np.empty_like(u), np.empty_like(u)
-        lo[0::2], hi[0::2] = prob.left + d / 2, prob.right - d / 2
-        lo[1::2], hi[1::2] = prob.bottom + d / 2, prob.top - d / 2
+        lo, hi = bounds(prob, d, u.size)
         u = np.clip(u, lo, hi)
 
         def stop(x, lo=lo, hi=hi):
             # the accepted iterate is the last one evaluated: its gradient is known
             if time.perf_counter() - start > time_limit or (
-                    np.array_equal(x, last.get("x")) and residual(x, last["g"], lo, hi) <= tol):
+                    np.array_equal(x, last.get("x")) and residual(prob, x, last["g"], lo, hi) <= tol):
                 raise StopIteration
 
         res = minimize(fun, u, jac=True, method="L-BFGS-B", bounds=np.stack([lo, hi], 1),
@@ -116,10 +108,26 @@ def scipy_descent(scene, time_limit=np.inf):
         on_top = u[1::2] >= hi[1::2]
         out["strain"].append(float(e))
         out["force"].append(-float(g[1::2][on_top].sum()))
-        out["residual"].append(residual(u, g, lo, hi))
+        out["residual"].append(residual(prob, u, g, lo, hi))
     out["seconds"] = time.perf_counter() - start
     out["complete"] = len(out["strain"]) == len(strains)
     return out
+
+
+def bounds(prob, d, size):
+    """``(lo, hi)``: the limits of the filament centres (x, y interleaved) [m] between
+    the die's walls and the plates of ``prob`` as they are now."""
+    lo, hi = np.empty(size), np.empty(size)
+    lo[0::2], hi[0::2] = prob.left + d / 2, prob.right - d / 2
+    lo[1::2], hi[1::2] = prob.bottom + d / 2, prob.top - d / 2
+    return lo, hi
+
+
+def residual(prob, v, g, lo, hi):
+    """The project's convergence measure at ``v``: the largest free projected gradient
+    over the largest force, a centre at or past a limit held there."""
+    pg = np.where(((v <= lo) & (g > 0)) | ((v >= hi) & (g < 0)), 0.0, g)
+    return float(np.abs(pg).max()) / max(float(np.abs(g).max()), prob.force_floor)
 
 
 def this_code(scene):
