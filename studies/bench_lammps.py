@@ -383,8 +383,8 @@ def table(rows):
         fl, fp = np.array(b["force"][1:]), np.array(b["force_project"][1:])
         agree = (f"{np.max(np.abs(fl - fp) / np.maximum(np.abs(fp), 1e-300)):.1%}"
                  if fl.size else "–")
-        worst = (f"{max(b['lammps_residual']):.1e} / {max(b['residual']):.1e}"
-                 if len(b["residual"]) > 1 else "–")
+        worst = (f"{max(b['lammps_residual']):.1e} / {max(b['residual']):.1e} "
+                 f"({b['unconverged']} increments short)" if len(b["residual"]) > 1 else "–")
         lines.append(f"| {r['filaments']} | {r['seed']} | {a['seconds']:.2f} | "
                      f"{a['iterations']} | {b['seconds']:.1f}{reached} | "
                      f"{b['iterations']} | {b['seconds'] / a['seconds']:.0f}× | "

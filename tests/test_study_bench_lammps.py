@@ -120,12 +120,15 @@ def test_the_table_says_how_far_lammps_got(mod):
     this = {"strain": [0.0, 0.05, 0.1], "force": [0.0, 1.0, 2.0], "iterations": 10,
             "seconds": 1.0, "complete": True}
     peer = {"strain": [0.0, 0.05], "force": [0.0, 1.1], "force_project": [0.0, 1.0],
-            "residual": [0.0, 2e-2], "lammps_residual": [0.0, 3e-2], "iterations": 500,
+            "residual": [0.0, 2e-2], "lammps_residual": [0.0, 3e-2], "unconverged": 1,
+            "iterations": 500,
             "seconds": 40.0, "complete": False}
     text = mod.table([{"filaments": 40, "seed": 0, "this": this, "lammps": peer}])
     lines = text.splitlines()
     assert len(lines) == 4
     assert "(to 5%)" in lines[2] and "40×" in lines[2]
+    # an increment left short of the tolerance is counted, never hidden
+    assert "3.0e-02 / 2.0e-02 (1 increments short)" in lines[2]
     assert "nan" not in text
     # the 10 % force LAMMPS did not reach shows as –
     assert "2 / –" in lines[2]
