@@ -405,6 +405,11 @@ def main(argv=None):
         open_lammps().close()
     except ImportError as exc:
         ap.exit(2, f"bench_lammps: {exc}\n")
+    if args.tables is not None:
+        try:
+            args.tables.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            ap.error(f"--tables {args.tables}: {exc.strerror}")
 
     def peer(scene, n, seed):
         folder = None if args.tables is None else args.tables / f"n{n}_s{seed}"
