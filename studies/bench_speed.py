@@ -20,9 +20,14 @@ the cell case its ``cell(n, seed)`` (a square periodic cell in uniaxial strain, 
 ``--before`` the other checkout runs with each of them too. ``--saddle-escape off on``
 runs them with ``solver.saddle_escape`` off and on (the other checkout: off).
 
+``--stages`` times instead what a fresh process of the first kind and size pays before
+its first Newton iteration and in its solves, stage by stage: the imports in the
+order the solve makes them, then two solves of the same scene (the second is the warm
+solve; the first's excess is what the first calls load).
+
 Run: ``python studies/bench_speed.py [--sizes 250 1000] [--kinds die cell]
 [--before DIR] [--linear-solvers auto ...] [--saddle-escape off on] [--repeat 3]
-[--seed 0] [--json F.json]``.
+[--seed 0] [--json F.json] [--stages]``.
 Prints a Markdown table.
 """
 from __future__ import annotations
@@ -67,6 +72,83 @@ print(json.dumps({"package": multiscale_tow.__file__, "solve_s": t2 - t1, "befor
                   "force_end": float(ds.force.values[-1]),
                   "stress_yy_end": float(ds.stress_yy.values[-1])}))
 """
+
+
+#: ``--stages``: one fresh process timing what it pays before and in its solves, stage by
+#: stage (the imports in the order the solve would make them, then two solves of the
+#: same scene: the second's is the warm solve, the first's excess the first calls)
+STAGES = r"""
+import time
+marks = [("start", time.perf_counter())]
+def mark(name):
+    marks.append((name, time.perf_counter()))
+import importlib.util, json, sys, warnings
+import numpy, scipy.sparse
+mark("numpy and scipy.sparse")
+sys.path.insert(0, sys.argv[1])
+import cell_size
+from multiscale_tow.micro.solve import solve
+mark("multiscale_tow.micro")
+import xarray
+mark("xarray (with pandas)")
+if importlib.util.find_spec("dask") is not None:
+    import dask.array
+    mark("dask.array (xarray imports it at its first variable where dask is installed)")
+from multiscale_tow.micro import kernels
+if kernels.KERNELS == "numba":
+    import numba
+    mark("numba")
+scene = getattr(cell_size, sys.argv[2])(int(sys.argv[3]), int(sys.argv[4]))
+mark("the scene")
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", RuntimeWarning)
+    solve(scene, progress=False)
+    mark("first solve")
+    solve(scene, progress=False)
+    mark("second solve")
+print(json.dumps([[b[0], b[1] - a[1]] for a, b in zip(marks, marks[1:])]))
+"""
+
+
+def stages(kind, n, seed, repeat):
+    """``repeat`` fresh processes of :data:`STAGES`: ``{stage: [seconds, ...]}`` in the
+    stages' order, plus ``"process"`` (each process's wall time, start-up included)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(os.path.join(here, "..")))
+    out = {}
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as cwd:
+            done = subprocess.run([sys.executable, "-c", STAGES, here, kind, str(n),
+                                   str(seed)], env=env, capture_output=True, text=True,
+                                  cwd=cwd)
+        wall = time.perf_counter() - t0
+        if done.returncode != 0:
+            raise SystemExit(f"--stages {kind} {n} failed:\n{done.stderr[-2000:]}")
+        for name, sec in json.loads(done.stdout.strip().splitlines()[-1]):
+            out.setdefault(name, []).append(sec)
+        out.setdefault("process", []).append(wall)
+    return out
+
+
+def stage_table(times):
+    """The Markdown table of :func:`stages`' medians: each stage, the libraries and
+    first calls before the warm solve (every import, and the first solve less the
+    second), and the process."""
+    med = {k: statistics.median(v) for k, v in times.items()}
+    lines = ["| stage | s (median) |", "|---|---|"]
+    for k, v in med.items():
+        if k != "process":
+            lines.append(f"| {k} | {v:.3f} |")
+    imports = sum(v for k, v in med.items()
+                  if k not in ("process", "the scene", "first solve", "second solve"))
+    first = med["first solve"] - med["second solve"]
+    lines.append(f"| the first solve less the second (first calls: numba's cached code, "
+                 f"xarray's first dataset) | {first:.3f} |")
+    lines.append(f"| **libraries and first calls before the warm solve** | "
+                 f"**{imports + first:.3f}** |")
+    lines.append(f"| the process, start-up included | {med['process']:.3f} |")
+    return "\n".join(lines)
 
 
 def run_case(kind, n, code, seed, linear_solver="auto", label=None, escape="off"):
@@ -119,7 +201,17 @@ def main(argv=None):
     ap.add_argument("--saddle-escape", nargs="+", default=["off"], choices=["off", "on"],
                     help="run this checkout's cases with solver.saddle_escape off, on "
                          "or both (the before checkout: off)")
+    ap.add_argument("--stages", action="store_true",
+                    help="instead: what a fresh process of the first kind and size pays, "
+                         "stage by stage (imports, first and second solve), medians of "
+                         "--repeat processes")
     args = ap.parse_args(argv)
+    if args.stages:
+        kind, n = args.kinds[0], args.sizes[0]
+        print(f"# {kind} {n}, seed {args.seed}: {args.repeat} fresh processes",
+              file=sys.stderr)
+        print(stage_table(stages(kind, n, args.seed, args.repeat)))
+        return
     rows, summary = [], []
     solvers, escapes = args.linear_solvers, args.saddle_escape
     codes = {}

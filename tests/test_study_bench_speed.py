@@ -48,3 +48,26 @@ def test_the_saddle_escape_runs_beside_the_plain_descent(tmp_path, capsys):
     assert plain["code"] == "this"
     assert plain["iterations"] == rows["this, escape off"]["iterations"]
     assert plain["stress_yy_end"] == rows["this, escape off"]["stress_yy_end"]
+
+
+def test_the_stages_of_a_fresh_process_add_up_to_no_more_than_its_wall_time(capsys):
+    """``--stages``: the imports, the scene and two solves, each timed inside one fresh
+    process; together they cannot take longer than the process that holds them, and the
+    summary line is the imports plus the first solve's excess over the second."""
+    mod = load_study("bench_speed")
+    mod.main(["--stages", "--sizes", "40", "--kinds", "die", "--repeat", "1"])
+    rows = {}
+    for line in capsys.readouterr().out.splitlines()[2:]:
+        name, value = [c.strip().strip("*") for c in line.strip("|").split("|")]
+        rows[name] = float(value)
+    solves = ("first solve", "second solve")
+    assert rows["second solve"] > 0 and rows["first solve"] > 0
+    assert "numpy and scipy.sparse" in rows and "multiscale_tow.micro" in rows
+    imports = [v for k, v in rows.items() if k not in solves and k != "the scene"
+               and not k.startswith(("the first solve less", "libraries", "the process"))]
+    assert len(imports) >= 3 and all(v > 0 for v in imports)
+    first = rows["first solve"] - rows["second solve"]
+    summary = next(v for k, v in rows.items() if k.startswith("libraries"))
+    assert abs(summary - (sum(imports) + first)) < 2e-3          # 3 decimals each
+    inside = sum(imports) + rows["the scene"] + rows["first solve"] + rows["second solve"]
+    assert inside <= rows["the process, start-up included"] + 1e-3
