@@ -40,8 +40,9 @@ __all__ = ["fit", "fit_all", "choose", "select_regressors", "design_points_neede
 #: its exports and its check made by another revision are not reused (2: replicate
 #: means, ``monotone_spline`` and the one-standard-error rule; 3: the choice by the
 #: pointwise error, regressors chosen for small designs, nothing of the held-out points;
-#: 4: a small design is one of fewer than 2 fitted design points a coefficient, not 3)
-FIT_REVISION = 4
+#: 4: a small design is one of fewer than 2 fitted design points a coefficient, not 3;
+#: 5: a small design's cross-validation folds may keep as many factors as its law)
+FIT_REVISION = 5
 WEIGHT_FLOOR = 1e-3   #: smallest weight (and floor for the spline's log) relative to a curve's peak
 #: a regression needs this many fitted design points per coefficient (as many residual
 #: degrees of freedom as coefficients), or it keeps only the intercept and the strongest
@@ -51,16 +52,22 @@ POINTS_PER_COEFFICIENT = 2
 
 
 # -- the regressors the data support -----------------------------------------------------
-def select_regressors(data, rows):
+def select_regressors(data, rows, points=None):
     """The regressors of a law fitted on ``rows`` (:class:`Regressors`), and in words
     what was kept. Every factor with more than one level, while the fitted design points
     number at least ``POINTS_PER_COEFFICIENT`` per coefficient of one regression; else
     the intercept and at most ``max(n // POINTS_PER_COEFFICIENT, 2) − 1`` factors: the
     set with the lowest leave-one-point-out pointwise error of log-linear regressions of
-    log p at each strain ≥ 2 % (:func:`_loo_knot_error`; replicates averaged), fewer factors on a tie."""
+    log p at each strain ≥ 2 % (:func:`_loo_knot_error`; replicates averaged), fewer
+    factors on a tie.
+
+    ``points`` is the ``n`` of that rule where it is not the number of design points
+    in ``rows``: a cross-validation fold passes the count of the law it scores, so that
+    the fold chooses among as many factors as that law may keep (with its own n − 1
+    points a fold of a 6-point fit would keep one factor where the law keeps two)."""
     full = Regressors.from_factors(data.names, data.factors[rows])
     mean, mrows = data.means(rows)
-    n, k = len(mrows), 1 + len(full.names)
+    n, k = (len(mrows) if points is None else int(points)), 1 + len(full.names)
     info = {"fitted_design_points": int(n), "coefficients_all_factors": int(k),
             "rule": f"all factors while fitted design points >= {POINTS_PER_COEFFICIENT} x "
                     "coefficients of one regression; else the intercept and the set of at "
@@ -69,7 +76,8 @@ def select_regressors(data, rows):
     keep = max(n // POINTS_PER_COEFFICIENT, 2) - 1     # one factor at least
     if n >= POINTS_PER_COEFFICIENT * k or keep >= len(full.names):
         return full, dict(info, coefficients=k, factors_dropped=[], saturated=False)
-    X = full.matrix({nm: mean.factors[mrows, j] for j, nm in enumerate(mean.names)}, n)
+    X = full.matrix({nm: mean.factors[mrows, j] for j, nm in enumerate(mean.names)},
+                    len(mrows))
     p = mean.p[mrows][:, mean.strain >= 0.02 - 1e-12]
     logp = np.log(np.maximum(p, WEIGHT_FLOOR * p.max(axis=1, keepdims=True)))
     sets = [c for size in range(keep + 1)
@@ -222,12 +230,14 @@ def fit_all(cube, models=ALL_MODELS, target="pressure", exclude_unstable=False,
     data = prepare(cube, target, exclude_unstable, include_irreproducible)
     # hold out and cross-validate design points, every replicate of a point together
     train, held = split(data, seed, hold_out)
-    reg, _ = select_regressors(data, train)
+    reg, info = select_regressors(data, train)
     scores, laws = {}, {}
+    points = info["fitted_design_points"]
     for m in models:
         def fit_law(rows, m=m):
-            # each fold chooses its own regressors: the choice is part of the fit
-            return _make_law(m, data, rows, select_regressors(data, rows)[0])
+            # each fold chooses its own regressors (the choice is part of the fit),
+            # among as many factors as the law fitted on every point may keep
+            return _make_law(m, data, rows, select_regressors(data, rows, points)[0])
         scores[m] = cross_validate(data, train, fit_law, seed)
         laws[m] = _make_law(m, data, train, reg)
     return FitResult(laws, scores, data, train, held)

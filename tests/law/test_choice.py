@@ -87,6 +87,25 @@ def test_a_small_design_keeps_the_intercept_and_the_factor_that_acts():
     assert law.coefficients[0, j] / law.regressors.scale[j - 1] == pytest.approx(1.0, abs=0.03)
 
 
+def test_a_small_design_is_cross_validated_with_as_many_factors_as_its_law_keeps():
+    """Two factors act (the pressure doubles from aspect 2 to 8 and scales with the
+    fibre modulus), the coating does not: the law of the 6 fitted points keeps both,
+    and so must each leave-one-point-out fold of 5, or the score would be that of a
+    one-factor law (each fold missing one of the two factors by up to a factor 2)."""
+    cube = small_cube(noise=0.005)
+    a = cube.aspect_ratio
+    cube["force"] = cube.force * (a / 4) ** (0.5 - 0.015)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        law = fit(cube, model="power")
+    assert set(law.regressors.names) == {"aspect_ratio", "fiber_modulus"}
+    assert law.support["saturated"] and law.support["factors_dropped"] == ["coating_thickness"]
+    # the data are the power law with 0.5 % noise: a fold with both factors predicts
+    # its point to about that; folds of a single factor missed by 71 % (median)
+    assert law.cross_validation["pointwise_median"] < 0.02
+    assert law.cross_validation["pointwise_max"] < 0.05
+
+
 def test_a_design_with_three_points_per_coefficient_keeps_every_factor():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
