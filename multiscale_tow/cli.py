@@ -113,12 +113,14 @@ def _fit(args):
     print("fit: " + fit_counts(law, args.exclude_unstable, args.include_irreproducible),
           file=sys.stderr)
     print(f"{'model':<15} {'CV rms rel. error':>18} {'CV max rel. error':>18} "
-          f"{'pointwise median':>17} {'pointwise max':>14} {'rising':>7}")
+          f"{'pointwise worst':>16} {'pointwise median':>17} {'pointwise max':>14} "
+          f"{'rising':>7}")
     for name, sc in law.cross_validation["all_models"].items():
         rms, mx = sc["rms_relative_error"], sc["max_relative_error"]
         mark = " <- chosen" if name == law.model else ""
         rising = "-" if rms is None else {True: "yes", False: "no"}.get(sc.get("monotone"), "?")
         print(f"{name:<15} {percent(rms):>18} {percent(mx):>18} "
+              f"{percent(sc.get('pointwise_worst')):>16} "
               f"{percent(sc.get('pointwise_median')):>17} "
               f"{percent(sc.get('pointwise_max')):>14} {rising:>7}{mark}")
     from .law.validation import local_error_text

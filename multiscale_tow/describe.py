@@ -98,7 +98,8 @@ def describe_law(law, path=""):
              f"{percent(cv.get('rms_relative_error'))}, max {percent(cv.get('max_relative_error'))}"]
     for name, sc in (cv.get("all_models") or {}).items():
         lines.append(f"  {name:<12} rms {percent(sc.get('rms_relative_error')):>10} "
-                     f"max {percent(sc.get('max_relative_error')):>10} pointwise median "
+                     f"max {percent(sc.get('max_relative_error')):>10} pointwise worst "
+                     f"{percent(sc.get('pointwise_worst')):>10} median "
                      f"{percent(sc.get('pointwise_median')):>10} "
                      f"max {percent(sc.get('pointwise_max')):>10}")
     from .law.validation import local_error_text

@@ -41,8 +41,9 @@ __all__ = ["fit", "fit_all", "choose", "select_regressors", "design_points_neede
 #: means, ``monotone_spline`` and the one-standard-error rule; 3: the choice by the
 #: pointwise error, regressors chosen for small designs, nothing of the held-out points;
 #: 4: a small design is one of fewer than 2 fitted design points a coefficient, not 3;
-#: 5: a small design's cross-validation folds may keep as many factors as its law)
-FIT_REVISION = 5
+#: 5: a small design's cross-validation folds may keep as many factors as its law;
+#: 6: the choice by the worst strain's pointwise error, not the median over strains)
+FIT_REVISION = 6
 WEIGHT_FLOOR = 1e-3   #: smallest weight (and floor for the spline's log) relative to a curve's peak
 #: a regression needs this many fitted design points per coefficient (as many residual
 #: degrees of freedom as coefficients), or it keeps only the intercept and the strongest
@@ -251,21 +252,32 @@ def _regressions(model, n_knots):
 
 def choose(scores, models, n_knots):
     """The model ``fit`` picks: among the laws that rise (all, where none does), the one
-    with the fewest regressions whose pointwise CV score (``pointwise_median``:
+    with the fewest regressions whose pointwise CV score (``pointwise_worst``, the
+    worst strain's median error over the held-out curves:
     :func:`~multiscale_tow.law.validation.pointwise_score`) is within one standard
     error of the lowest (the one-standard-error rule of cross-validation: a difference
     the held-out curves cannot resolve does not buy a law with more parameters); ties
-    by the score, then by the largest pointwise error."""
+    by the score, then by the median over strains (``pointwise_median``), then by the
+    largest pointwise error.
+
+    >>> scores = {"power": {"monotone": True, "pointwise_worst": 0.9,
+    ...                     "pointwise_worst_standard_error": 0.05, "pointwise_median": 0.10},
+    ...           "spline": {"monotone": True, "pointwise_worst": 0.16,
+    ...                      "pointwise_worst_standard_error": 0.02, "pointwise_median": 0.15}}
+    >>> choose(scores, ["power", "spline"], n_knots=20)
+    'spline'
+    """
     rising = [m for m in models if scores[m]["monotone"]] or list(models)
-    score = {m: scores[m].get("pointwise_median") for m in rising
-             if scores[m].get("pointwise_median") is not None}
+    score = {m: scores[m].get("pointwise_worst") for m in rising
+             if scores[m].get("pointwise_worst") is not None}
     if not score:
         return rising[0]
     best = min(score, key=score.get)
-    se = scores[best].get("pointwise_standard_error")
+    se = scores[best].get("pointwise_worst_standard_error")
     limit = score[best] + (se if se is not None and np.isfinite(se) else 0.0)
     near = [m for m in score if score[m] <= limit]
     return min(near, key=lambda m: (_regressions(m, n_knots), score[m],
+                                    scores[m].get("pointwise_median") or 0.0,
                                     scores[m].get("pointwise_max") or 0.0))
 
 
@@ -291,10 +303,10 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
         "leave-one-point-out" if len(np.unique(data.group[train])) <= 10
         else "10-fold over design points"), error_definition=(
         "|p_law - p_micro| / max(p_micro) per held-out curve, strain > 0"),
-        choice=("pointwise_median: the median over pointwise_strains of the median over "
+        choice=("pointwise_worst: the largest over pointwise_strains of the median over "
                 "the held-out curves of |p_law - p_micro| / p_micro; the rising law with "
-                "the fewest regressions within one pointwise_standard_error (bootstrap "
-                "over the curves) of the lowest"),
+                "the fewest regressions within one pointwise_worst_standard_error "
+                "(bootstrap over the curves) of the lowest"),
         all_models=scores)
     # one entry per held-out design point (its replicates share the factor values)
     first = held[np.unique(data.group[held], return_index=True)[1]] if len(held) else held

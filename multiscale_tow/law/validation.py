@@ -89,6 +89,12 @@ def _score_columns(strain, noise):
                   "strain: all of them)")
 
 
+def _worst_median(e):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(np.nanmax(np.nanmedian(e, axis=0)))
+
+
 def _median_of_medians(e):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -96,30 +102,35 @@ def _median_of_medians(e):
 
 
 def pointwise_score(local, strain, noise=None, seed=0):
-    """The score that chooses a law: of the pointwise errors ``local`` (curves,
-    strains) of the held-out curves, the median over the counted strains
-    (:func:`_score_columns`) of the median over the curves (``pointwise_median``), the
-    largest over those strains and curves (``pointwise_max``), and the standard error
-    of the median by a bootstrap over the curves (NaN with fewer than two).
+    """The scores of a law's pointwise errors ``local`` (curves, strains) on the
+    held-out curves, over the counted strains (:func:`_score_columns`): the largest
+    over those strains of the median over the curves (``pointwise_worst``, the score
+    that chooses a law: a forming code reads every strain), the median over them of
+    that median (``pointwise_median``), the largest over strains and curves
+    (``pointwise_max``), and the standard errors of the first two by a bootstrap over
+    the curves (NaN with fewer than two).
 
     >>> e = np.array([[0.0, 0.1, 0.2], [0.0, 0.3, 0.4]])
     >>> s = pointwise_score(e, np.array([0.0, 0.02, 0.04]))
-    >>> round(s["pointwise_median"], 6), round(s["pointwise_max"], 6)
-    (0.25, 0.4)
+    >>> [round(s[k], 6) for k in ("pointwise_worst", "pointwise_median", "pointwise_max")]
+    [0.3, 0.25, 0.4]
     """
     cols, basis = _score_columns(strain, noise)
     e = local[:, cols]
     if e.size == 0 or not np.isfinite(e).any():
-        return {"pointwise_median": None, "pointwise_max": None,
-                "pointwise_standard_error": None, "pointwise_strains": []}
-    med = _median_of_medians(e)
-    se = float("nan")
+        return {"pointwise_worst": None, "pointwise_median": None, "pointwise_max": None,
+                "pointwise_worst_standard_error": None, "pointwise_standard_error": None,
+                "pointwise_strains": []}
+    worst, med = _worst_median(e), _median_of_medians(e)
+    se = se_worst = float("nan")
     if e.shape[0] >= 2:
         rng = np.random.default_rng(seed + 2)
         draws = rng.integers(0, e.shape[0], (BOOTSTRAP_DRAWS, e.shape[0]))
         se = float(np.std([_median_of_medians(e[d]) for d in draws], ddof=1))
-    return {"pointwise_median": med, "pointwise_max": float(np.nanmax(e)),
-            "pointwise_standard_error": se,
+        se_worst = float(np.std([_worst_median(e[d]) for d in draws], ddof=1))
+    return {"pointwise_worst": worst, "pointwise_median": med,
+            "pointwise_max": float(np.nanmax(e)),
+            "pointwise_worst_standard_error": se_worst, "pointwise_standard_error": se,
             "pointwise_strains": strain[cols].tolist(), "pointwise_basis": basis}
 
 

@@ -42,15 +42,32 @@ def test_the_fit_records_and_chooses_by_the_pointwise_score():
     cv = law.cross_validation
     for name, sc in cv["all_models"].items():
         loc = sc["local"]
-        # independent: the median of the per-strain medians of the summary (no
-        # replicates: every strain >= 2 %, here every strain > 0)
+        # independent: the median and the largest of the per-strain medians of the
+        # summary (no replicates: every strain >= 2 %, here every strain > 0)
         assert sc["pointwise_median"] == pytest.approx(np.median(loc["median"]), rel=1e-12)
+        assert sc["pointwise_worst"] == pytest.approx(max(loc["median"]), rel=1e-12)
         assert sc["pointwise_max"] == pytest.approx(max(loc["max"]), rel=1e-12)
-    best = min(cv["all_models"], key=lambda m: cv["all_models"][m]["pointwise_median"])
+    best = min(cv["all_models"], key=lambda m: cv["all_models"][m]["pointwise_worst"])
     assert law.model == "toll"                 # the generating law: within 1 SE of the best
-    assert (cv["pointwise_median"] <= cv["all_models"][best]["pointwise_median"]
-            + cv["all_models"][best]["pointwise_standard_error"])
-    assert cv["pointwise_median"] < 0.012      # 1 % log-normal noise on the data
+    assert (cv["pointwise_worst"] <= cv["all_models"][best]["pointwise_worst"]
+            + cv["all_models"][best]["pointwise_worst_standard_error"])
+    assert cv["pointwise_worst"] < 0.016       # 1 % log-normal noise on the data (1.28 %)
+
+
+def test_a_law_far_off_at_some_strains_loses_to_one_right_at_every_strain():
+    """The score is the worst strain's: a law with the lower median over strains but
+    90 % off at one strain is not chosen over one that is 16 % off at its worst, even
+    with fewer regressions (the dense die cube's power law against its spline)."""
+    from multiscale_tow.law.fit import choose
+
+    def score(worst, median):
+        return {"monotone": True, "pointwise_worst": worst, "pointwise_median": median,
+                "pointwise_worst_standard_error": 0.02, "pointwise_max": worst}
+    scores = {"power": score(0.96, 0.137), "spline": score(0.165, 0.147)}
+    assert choose(scores, ["power", "spline"], 19) == "spline"
+    # within one standard error of each other the fewer regressions win again
+    scores["power"] = score(0.18, 0.137)
+    assert choose(scores, ["power", "spline"], 19) == "power"
 
 
 def small_cube(noise=0.01):

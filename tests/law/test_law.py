@@ -441,7 +441,8 @@ def test_the_choice_is_the_simplest_law_within_one_standard_error():
     from multiscale_tow.law.fit import choose
 
     def score(median, se, monotone=True):
-        return {"pointwise_median": median, "pointwise_standard_error": se,
+        return {"pointwise_worst": median, "pointwise_worst_standard_error": se,
+                "pointwise_median": median / 2, "pointwise_standard_error": se / 2,
                 "pointwise_max": 3 * median, "monotone": monotone,
                 # the error relative to each curve's peak no longer chooses
                 "rms_relative_error": 1.0 - median}
