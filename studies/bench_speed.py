@@ -110,22 +110,31 @@ print(json.dumps([[b[0], b[1] - a[1]] for a, b in zip(marks, marks[1:])]))
 """
 
 
+def _child(script, args, code=None, what=""):
+    """Run ``script`` (``python -c``) with ``args`` in a fresh process of this checkout's
+    code (``code`` None) or of the checkout at ``code``: (the JSON of its last line of
+    output, its wall time [s]). The checkout's package comes first on the path, and the
+    child starts outside any checkout (``python -c`` puts its working directory ahead
+    of PYTHONPATH)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(code or os.path.join(here, "..")))
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as cwd:
+        out = subprocess.run([sys.executable, "-c", script, here, *map(str, args)],
+                             env=env, capture_output=True, text=True, cwd=cwd)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise SystemExit(f"{what} ({code or 'this checkout'}) failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1]), wall
+
+
 def stages(kind, n, seed, repeat):
     """``repeat`` fresh processes of :data:`STAGES`: ``{stage: [seconds, ...]}`` in the
     stages' order, plus ``"process"`` (each process's wall time, start-up included)."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(os.path.join(here, "..")))
     out = {}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        with tempfile.TemporaryDirectory() as cwd:
-            done = subprocess.run([sys.executable, "-c", STAGES, here, kind, str(n),
-                                   str(seed)], env=env, capture_output=True, text=True,
-                                  cwd=cwd)
-        wall = time.perf_counter() - t0
-        if done.returncode != 0:
-            raise SystemExit(f"--stages {kind} {n} failed:\n{done.stderr[-2000:]}")
-        for name, sec in json.loads(done.stdout.strip().splitlines()[-1]):
+        marks, wall = _child(STAGES, (kind, n, seed), what=f"--stages {kind} {n}")
+        for name, sec in marks:
             out.setdefault(name, []).append(sec)
         out.setdefault("process", []).append(wall)
     return out
@@ -155,20 +164,8 @@ def run_case(kind, n, code, seed, linear_solver="auto", label=None, escape="off"
     """One solve in a fresh process, of this checkout's code (``code`` None) or of the
     checkout at ``code``, with ``solver.linear_solver`` set to ``linear_solver`` (and
     ``solver.saddle_escape`` on where ``escape`` is ``"on"``)."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    # the checkout's package first on the path, and the child started outside any
-    # checkout (``python -c`` puts its working directory ahead of PYTHONPATH)
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(code or os.path.join(here, "..")))
-    t0, b0 = time.perf_counter(), busy_s()
-    with tempfile.TemporaryDirectory() as cwd:
-        out = subprocess.run([sys.executable, "-c", CHILD, here, kind, str(n), str(seed),
-                              linear_solver, escape],
-                             env=env, capture_output=True, text=True, cwd=cwd)
-    wall = time.perf_counter() - t0
-    if out.returncode != 0:
-        raise SystemExit(f"{kind} {n} ({code or 'this checkout'}) failed:\n"
-                         f"{out.stderr[-2000:]}")
-    row = json.loads(out.stdout.strip().splitlines()[-1])
+    b0 = busy_s()
+    row, wall = _child(CHILD, (kind, n, seed, linear_solver, escape), code, f"{kind} {n}")
     row.update(kind=kind, target=n, code=label or ("before" if code else "this"),
                saddle_escape=escape,
                process_s=wall,
