@@ -42,8 +42,10 @@ __all__ = ["fit", "fit_all", "choose", "select_regressors", "design_points_neede
 #: pointwise error, regressors chosen for small designs, nothing of the held-out points;
 #: 4: a small design is one of fewer than 2 fitted design points a coefficient, not 3;
 #: 5: a small design's cross-validation folds may keep as many factors as its law;
-#: 6: the choice by the worst strain's pointwise error, not the median over strains)
-FIT_REVISION = 6
+#: 6: the choice by the worst strain's pointwise error, not the median over strains;
+#: 7: among the laws within one standard error of the best at the worst strain and of
+#: as few regressions, the median over strains decides, not the worst strain)
+FIT_REVISION = 7
 WEIGHT_FLOOR = 1e-3   #: smallest weight (and floor for the spline's log) relative to a curve's peak
 #: a regression needs this many fitted design points per coefficient (as many residual
 #: degrees of freedom as coefficients), or it keeps only the intercept and the strongest
@@ -256,9 +258,10 @@ def choose(scores, models, n_knots):
     worst strain's median error over the held-out curves:
     :func:`~multiscale_tow.law.validation.pointwise_score`) is within one standard
     error of the lowest (the one-standard-error rule of cross-validation: a difference
-    the held-out curves cannot resolve does not buy a law with more parameters); ties
-    by the score, then by the median over strains (``pointwise_median``), then by the
-    largest pointwise error.
+    the held-out curves cannot resolve does not buy a law with more parameters); among
+    those of as few regressions, the lowest median over strains (``pointwise_median``:
+    their worst strains are already within one standard error of the best), then the
+    lowest score, then the lowest largest pointwise error.
 
     >>> scores = {"power": {"monotone": True, "pointwise_worst": 0.9,
     ...                     "pointwise_worst_standard_error": 0.05, "pointwise_median": 0.10},
@@ -276,8 +279,8 @@ def choose(scores, models, n_knots):
     se = scores[best].get("pointwise_worst_standard_error")
     limit = score[best] + (se if se is not None and np.isfinite(se) else 0.0)
     near = [m for m in score if score[m] <= limit]
-    return min(near, key=lambda m: (_regressions(m, n_knots), score[m],
-                                    scores[m].get("pointwise_median") or 0.0,
+    return min(near, key=lambda m: (_regressions(m, n_knots),
+                                    scores[m].get("pointwise_median") or 0.0, score[m],
                                     scores[m].get("pointwise_max") or 0.0))
 
 
@@ -306,7 +309,8 @@ def fit(cube, model=None, target="pressure", exclude_unstable=False, hold_out=0.
         choice=("pointwise_worst: the largest over pointwise_strains of the median over "
                 "the held-out curves of |p_law - p_micro| / p_micro; the rising law with "
                 "the fewest regressions within one pointwise_worst_standard_error "
-                "(bootstrap over the curves) of the lowest"),
+                "(bootstrap over the curves) of the lowest, then the lowest "
+                "pointwise_median"),
         all_models=scores)
     # one entry per held-out design point (its replicates share the factor values)
     first = held[np.unique(data.group[held], return_index=True)[1]] if len(held) else held

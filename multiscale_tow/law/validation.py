@@ -105,8 +105,9 @@ def pointwise_score(local, strain, noise=None, seed=0):
     """The scores of a law's pointwise errors ``local`` (curves, strains) on the
     held-out curves, over the counted strains (:func:`_score_columns`): the largest
     over those strains of the median over the curves (``pointwise_worst``, the score
-    that chooses a law: a forming code reads every strain), the median over them of
-    that median (``pointwise_median``), the largest over strains and curves
+    that admits a law: a forming code reads every strain), the median over them of
+    that median (``pointwise_median``, which chooses among the admitted laws of as few
+    regressions), the largest over strains and curves
     (``pointwise_max``), and the standard errors of the first two by a bootstrap over
     the curves (NaN with fewer than two).
 

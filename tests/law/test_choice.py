@@ -68,6 +68,11 @@ def test_a_law_far_off_at_some_strains_loses_to_one_right_at_every_strain():
     # within one standard error of each other the fewer regressions win again
     scores["power"] = score(0.18, 0.137)
     assert choose(scores, ["power", "spline"], 19) == "power"
+    # and between laws of as many regressions whose worst strains are within one
+    # standard error, the median over strains decides (not a 0.02-point difference
+    # at the worst strain: the main job's compaction law from its biaxial cells)
+    two = {"spline": score(0.2668, 0.0697), "monotone_spline": score(0.2670, 0.0483)}
+    assert choose(two, ["spline", "monotone_spline"], 14) == "monotone_spline"
 
 
 def small_cube(noise=0.01):
