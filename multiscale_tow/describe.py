@@ -199,8 +199,9 @@ def support_text(law):
     n, k = sp["fitted_design_points"], sp["coefficients"]
     text = f"{n} fitted design points, {k} coefficients per regression"
     if sp.get("saturated"):
-        text += (f" (fewer than 3 points per coefficient of all factors: "
-                 f"{', '.join(sp['factors_dropped']) or 'none'} dropped)")
+        from .law.fit import POINTS_PER_COEFFICIENT
+        text += (f" (fewer than {POINTS_PER_COEFFICIENT} points per coefficient of all "
+                 f"factors: {', '.join(sp['factors_dropped']) or 'none'} dropped)")
     rep = sp.get("replicates") or {}
     if rep:
         text += (f"; reference standard error 5 % needs {rep['replicates_needed']} "

@@ -109,6 +109,27 @@ def test_a_small_design_keeps_the_intercept_and_the_factor_that_acts():
     assert law.coefficients[0, j] / law.regressors.scale[j - 1] == pytest.approx(1.0, abs=0.03)
 
 
+def test_the_support_line_states_the_rule_the_fit_applied():
+    """``describe``'s and ``fit``'s support line: the points a coefficient the rule asks
+    for (the fit's own constant), and the factor it dropped."""
+    from multiscale_tow.describe import support_text
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        law = fit(small_cube(), model="power")
+    text = support_text(law)
+    assert "6 fitted design points" in text
+    assert f"fewer than {fit_module().POINTS_PER_COEFFICIENT} points per coefficient" in text
+    assert fit_module().POINTS_PER_COEFFICIENT == 2
+    for name in law.support["factors_dropped"]:
+        assert name in text
+
+
+def fit_module():
+    import sys
+    import multiscale_tow.law  # noqa: F401
+    return sys.modules["multiscale_tow.law.fit"]
+
+
 def test_a_small_design_is_cross_validated_with_as_many_factors_as_its_law_keeps():
     """Two factors act (the pressure doubles from aspect 2 to 8 and scales with the
     fibre modulus), the coating does not: the law of the 6 fitted points keeps both,
