@@ -89,16 +89,17 @@ def _score_columns(strain, noise):
                   "strain: all of them)")
 
 
-def _worst_median(e):
+def _strain_medians(e):
+    """The median over the curves (rows) of ``e`` at each strain (NaN where none)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return float(np.nanmax(np.nanmedian(e, axis=0)))
+        return np.nanmedian(e, axis=0)
 
 
 def _median_of_medians(e):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return float(np.nanmedian(np.nanmedian(e, axis=0)))
+        return float(np.nanmedian(_strain_medians(e)))
 
 
 def pointwise_score(local, strain, noise=None, seed=0):
@@ -122,13 +123,18 @@ def pointwise_score(local, strain, noise=None, seed=0):
         return {"pointwise_worst": None, "pointwise_median": None, "pointwise_max": None,
                 "pointwise_worst_standard_error": None, "pointwise_standard_error": None,
                 "pointwise_strains": []}
-    worst, med = _worst_median(e), _median_of_medians(e)
+    # the per-strain medians once, of the curves and of each bootstrap draw of them
+    by_strain = _strain_medians(e)
+    worst, med = float(np.nanmax(by_strain)), float(np.nanmedian(by_strain))
     se = se_worst = float("nan")
     if e.shape[0] >= 2:
         rng = np.random.default_rng(seed + 2)
         draws = rng.integers(0, e.shape[0], (BOOTSTRAP_DRAWS, e.shape[0]))
-        se = float(np.std([_median_of_medians(e[d]) for d in draws], ddof=1))
-        se_worst = float(np.std([_worst_median(e[d]) for d in draws], ddof=1))
+        drawn = np.array([_strain_medians(e[d]) for d in draws])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            se = float(np.std(np.nanmedian(drawn, axis=1), ddof=1))
+            se_worst = float(np.std(np.nanmax(drawn, axis=1), ddof=1))
     return {"pointwise_worst": worst, "pointwise_median": med,
             "pointwise_max": float(np.nanmax(e)),
             "pointwise_worst_standard_error": se_worst, "pointwise_standard_error": se,
