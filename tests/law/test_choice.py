@@ -113,21 +113,16 @@ def test_the_support_line_states_the_rule_the_fit_applied():
     """``describe``'s and ``fit``'s support line: the points a coefficient the rule asks
     for (the fit's own constant), and the factor it dropped."""
     from multiscale_tow.describe import support_text
+    from multiscale_tow.law.fit import POINTS_PER_COEFFICIENT
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         law = fit(small_cube(), model="power")
     text = support_text(law)
     assert "6 fitted design points" in text
-    assert f"fewer than {fit_module().POINTS_PER_COEFFICIENT} points per coefficient" in text
-    assert fit_module().POINTS_PER_COEFFICIENT == 2
+    assert f"fewer than {POINTS_PER_COEFFICIENT} points per coefficient" in text
+    assert POINTS_PER_COEFFICIENT == 2
     for name in law.support["factors_dropped"]:
         assert name in text
-
-
-def fit_module():
-    import sys
-    import multiscale_tow.law  # noqa: F401
-    return sys.modules["multiscale_tow.law.fit"]
 
 
 def test_a_small_design_is_cross_validated_with_as_many_factors_as_its_law_keeps():
